@@ -1,0 +1,103 @@
+//! The semi-active damper: bounds on the damping coefficient and an optional first-order lag.
+//!
+//! A real damper saturates: commands outside [c_min, c_max] are clipped. With a time constant
+//! `tau` > 0 the coefficient follows the command as dc/dt = (c_cmd - c)/tau (the thesis cites MR
+//! damper response times of 1.5, 8 and 20 ms, ref. [17]). Over one integration step of length
+//! dt the command is held; the lag is integrated exactly, and the force uses the mean
+//! coefficient over the step, so the coefficient is still one constant per step.
+
+use crate::error::{Error, Result};
+use crate::real::Real;
+
+/// Per-damper bounds and the discretised lag of a model with `W` dampers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Damper<const W: usize> {
+    /// Lowest damping coefficient per damper (N*s/m).
+    pub c_min: [f64; W],
+    /// Highest damping coefficient per damper (N*s/m).
+    pub c_max: [f64; W],
+    /// Lag time constant (s); 0 for an ideal damper.
+    pub tau: f64,
+    /// exp(-dt/tau): fraction of the old coefficient left after one step.
+    retention: f64,
+    /// tau/dt * (1 - exp(-dt/tau)): weight of the old coefficient in the mean over a step.
+    mean_retention: f64,
+}
+
+impl<const W: usize> Damper<W> {
+    /// Build for integration steps of `dt` seconds.
+    pub fn new(c_min: [f64; W], c_max: [f64; W], tau: f64, dt: f64) -> Result<Self> {
+        if !(tau.is_finite() && tau >= 0.0) {
+            return Err(Error::invalid("damper_tau", format!("must be a finite number >= 0 (s), got {tau}")));
+        }
+        let (retention, mean_retention) = if tau == 0.0 {
+            (0.0, 0.0)
+        } else {
+            let r = (-dt / tau).exp();
+            (r, tau / dt * (1.0 - r))
+        };
+        Ok(Self { c_min, c_max, tau, retention, mean_retention })
+    }
+
+    /// Clip a command to the damper's range (a real damper saturates).
+    #[inline(always)]
+    pub fn clip<T: Real>(&self, command: &[T; W]) -> [T; W] {
+        std::array::from_fn(|w| command[w].clamp_to(T::splat(self.c_min[w]), T::splat(self.c_max[w])))
+    }
+
+    /// Advance the damper by one step under the (already clipped) command.
+    ///
+    /// `coefficient` is the coefficient at the start of the step and becomes the coefficient at
+    /// its end; the return value is the mean coefficient over the step, which the integrator holds.
+    #[inline(always)]
+    pub fn respond<T: Real>(&self, coefficient: &mut [T; W], command: &[T; W]) -> [T; W] {
+        std::array::from_fn(|w| {
+            let gap = coefficient[w] - command[w];
+            let held = command[w] + gap * self.mean_retention;
+            coefficient[w] = command[w] + gap * self.retention;
+            held
+        })
+    }
+
+    /// Normalise a coefficient to [0, 1] over [c_min, c_max] (0 if the range is empty).
+    #[inline(always)]
+    pub fn normalised(&self, w: usize, c: f64) -> f64 {
+        let span = self.c_max[w] - self.c_min[w];
+        if span > 0.0 { (c - self.c_min[w]) / span } else { 0.0 }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ideal_damper_follows_clipped_command_at_once() {
+        let d = Damper::<2>::new([100.0, 200.0], [1000.0, 2000.0], 0.0, 1e-3).unwrap();
+        let cmd = d.clip(&[5000.0f64, -1.0]);
+        assert_eq!(cmd, [1000.0, 200.0]);
+        let mut c = [300.0, 300.0];
+        let held = d.respond(&mut c, &cmd);
+        assert_eq!(held, cmd);
+        assert_eq!(c, cmd);
+    }
+
+    #[test]
+    fn lag_reaches_63_percent_after_one_time_constant() {
+        let tau = 0.008;
+        let dt = 1e-4;
+        let d = Damper::<1>::new([0.0], [1000.0], tau, dt).unwrap();
+        let mut c = [0.0f64];
+        let steps = (tau / dt).round() as usize;
+        for _ in 0..steps {
+            d.respond(&mut c, &[1000.0]);
+        }
+        let expected = 1000.0 * (1.0 - (-1.0f64).exp());
+        assert!((c[0] - expected).abs() < 1e-6, "{} vs {expected}", c[0]);
+    }
+
+    #[test]
+    fn negative_tau_is_rejected() {
+        assert_eq!(Damper::<1>::new([0.0], [1.0], -1.0, 1e-3).unwrap_err().name, "damper_tau");
+    }
+}

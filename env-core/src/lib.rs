@@ -1,0 +1,14 @@
+//! `env-core`: the whole semi-active suspension simulator, with no Python in it.
+//!
+//! The physics follows the master's thesis "Dynamic modeling and control of semi-active
+//! suspension system for road vehicle" (N. Bharadwaj, DTU 2016); equation numbers in comments
+//! refer to it.
+
+pub mod damper;
+pub mod error;
+pub mod integrate;
+pub mod model;
+pub mod params;
+pub mod real;
+
+pub use error::{Error, Result};

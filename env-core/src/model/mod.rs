@@ -1,0 +1,387 @@
+//! Equations of motion of the quarter car and the half car, written once for both.
+//!
+//! The quarter car (thesis eqs 2.4-2.6) is the one-wheel case of the half car (eqs 2.17-2.22)
+//! without the pitch degree of freedom. [`Vehicle<W, S>`] holds the precomputed constants of a
+//! model with `W` wheels and a state of length `S`; see [`quarter_car`] and [`half_car`] for the
+//! two instantiations and their state layouts.
+//!
+//! Conventions: displacements are measured from static equilibrium, positive upward. The body
+//! mount of wheel `w` is at `x1 + lever[w] * theta`, with `lever = [-d_a, +d_b]` for the half
+//! car (front mount at `x1 - d_a*theta`, rear at `x1 + d_b*theta`, thesis eqs 4.10-4.13) and no
+//! pitch term for the quarter car. The stroke (suspension deflection) is
+//! `mount - x2`, positive in extension.
+
+pub mod half_car;
+pub mod quarter_car;
+
+use crate::error::{Error, Result};
+use crate::params::{ModelKind, VehicleParams};
+use crate::real::Real;
+
+/// Options of the physical model beyond the thesis' linear one.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModelOptions {
+    /// If true the tyre cannot pull: the total contact force (static load + k_t*(road - x2)) is
+    /// floored at zero. If false the tyre is the thesis' linear spring.
+    pub tire_liftoff: bool,
+    /// Suspension travel limit (rattle space) each side of static equilibrium (m). Used by the
+    /// metrics and, if `bump_stop_stiffness > 0`, by the bump stops. `f64::INFINITY` for none.
+    pub travel_limit: f64,
+    /// Stiffness of the bump stop engaged beyond `travel_limit` (N/m); 0 disables it.
+    pub bump_stop_stiffness: f64,
+}
+
+impl Default for ModelOptions {
+    fn default() -> Self {
+        Self { tire_liftoff: true, travel_limit: 0.1, bump_stop_stiffness: 0.0 }
+    }
+}
+
+impl ModelOptions {
+    /// The thesis' linear model: no tyre lift-off, no bump stop.
+    pub fn linear() -> Self {
+        Self { tire_liftoff: false, ..Self::default() }
+    }
+
+    /// Check the options.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.travel_limit > 0.0) {
+            return Err(Error::invalid("travel_limit", format!("must be > 0 (m), got {}", self.travel_limit)));
+        }
+        if !(self.bump_stop_stiffness.is_finite() && self.bump_stop_stiffness >= 0.0) {
+            return Err(Error::invalid(
+                "bump_stop_stiffness",
+                format!("must be a finite number >= 0 (N/m), got {}", self.bump_stop_stiffness),
+            ));
+        }
+        if self.bump_stop_stiffness > 0.0 && !self.travel_limit.is_finite() {
+            return Err(Error::invalid("travel_limit", "must be finite when a bump stop is enabled"));
+        }
+        Ok(())
+    }
+}
+
+/// Kinematic signals at one suspension, from the state alone (no forces needed).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Kinematics<T, const W: usize> {
+    /// Absolute vertical velocity of the body at each mount, V_abs (m/s), eqs 4.10-4.11.
+    pub body_velocity: [T; W],
+    /// Stroke velocity, V_rel = mount velocity - wheel velocity (m/s), eqs 4.12-4.13.
+    pub stroke_velocity: [T; W],
+    /// Stroke (suspension deflection), D_rel = mount - x2 (m), eqs 4.32-4.33.
+    pub stroke: [T; W],
+    /// Absolute vertical wheel velocity x2_dot (m/s).
+    pub wheel_velocity: [T; W],
+    /// Wheel displacement x2 (m).
+    pub wheel_displacement: [T; W],
+}
+
+/// Everything one evaluation of the equations of motion yields besides the state derivative.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outputs<T, const W: usize> {
+    /// Kinematic signals at the evaluation point.
+    pub kinematics: Kinematics<T, W>,
+    /// Body heave acceleration x1_ddot (m/s^2).
+    pub heave_acc: T,
+    /// Body pitch acceleration theta_ddot (rad/s^2); zero for the quarter car.
+    pub pitch_acc: T,
+    /// Vertical body acceleration at each mount (m/s^2).
+    pub body_acc: [T; W],
+    /// Wheel acceleration x2_ddot (m/s^2).
+    pub wheel_acc: [T; W],
+    /// Damper force F_d = c * V_rel (N), eqs 2.6, 2.21, 2.22; positive in extension.
+    pub damper_force: [T; W],
+    /// Dynamic tyre force: contact force minus static load (N), positive pushing the wheel up.
+    pub tire_force: [T; W],
+    /// Bump-stop force (N), positive in extension like the spring force.
+    pub bump_stop_force: [T; W],
+}
+
+/// Precomputed constants of a model with `W` wheels and state length `S`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Vehicle<const W: usize, const S: usize> {
+    /// The parameters this was built from.
+    pub params: VehicleParams,
+    /// Model options.
+    pub options: ModelOptions,
+    /// Signed lever arm of each mount from the CG along the body (m): -d_a front, +d_b rear.
+    pub lever: [f64; W],
+    /// Spring stiffness k_s per wheel (N/m).
+    pub spring_stiffness: [f64; W],
+    /// Tyre stiffness k_t per wheel (N/m).
+    pub tire_stiffness: [f64; W],
+    /// Static tyre load per wheel (N).
+    pub static_load: [f64; W],
+    /// 1 / static tyre load (1/N).
+    pub inv_static_load: [f64; W],
+    /// 1 / M_s (1/kg).
+    pub inv_sprung_mass: f64,
+    /// 1 / I_yy (1/(kg m^2)); zero for the quarter car.
+    pub inv_pitch_inertia: f64,
+    /// 1 / M_u per wheel (1/kg).
+    pub inv_unsprung_mass: [f64; W],
+    /// Lowest tyre force the road can exert on the wheel (N): -static load with lift-off,
+    /// -infinity without.
+    pub tire_force_floor: [f64; W],
+}
+
+impl<const W: usize, const S: usize> Vehicle<W, S> {
+    /// Whether this instantiation has the pitch degree of freedom.
+    pub const HAS_PITCH: bool = W == 2;
+    /// Index of the first wheel's displacement in the state vector.
+    pub const WHEEL_OFFSET: usize = S - 2 * W;
+
+    /// Build from validated parameters and options.
+    pub fn new(params: &VehicleParams, options: ModelOptions) -> Result<Self> {
+        let expected = match W {
+            1 => ModelKind::Quarter,
+            _ => ModelKind::Half,
+        };
+        if params.model != expected || S != expected.state_len() {
+            return Err(Error::invalid("model", format!("parameters describe the {} car", params.model.name())));
+        }
+        params.validate()?;
+        options.validate()?;
+        let loads = params.static_tire_loads();
+        let lever: [f64; W] = std::array::from_fn(|w| match (W, w) {
+            (1, _) => 0.0,
+            (_, 0) => -params.cg_to_front_axle,
+            _ => params.cg_to_rear_axle,
+        });
+        Ok(Self {
+            params: params.clone(),
+            options,
+            lever,
+            spring_stiffness: std::array::from_fn(|w| params.axles[w].spring_stiffness),
+            tire_stiffness: std::array::from_fn(|w| params.axles[w].tire_stiffness),
+            static_load: std::array::from_fn(|w| loads[w]),
+            inv_static_load: std::array::from_fn(|w| 1.0 / loads[w]),
+            inv_sprung_mass: 1.0 / params.sprung_mass,
+            inv_pitch_inertia: if W == 2 { 1.0 / params.pitch_inertia } else { 0.0 },
+            inv_unsprung_mass: std::array::from_fn(|w| 1.0 / params.axles[w].unsprung_mass),
+            tire_force_floor: std::array::from_fn(|w| {
+                if options.tire_liftoff { -loads[w] } else { f64::NEG_INFINITY }
+            }),
+        })
+    }
+
+    /// Kinematic signals of the state `s`.
+    #[inline(always)]
+    pub fn kinematics<T: Real>(&self, s: &[T; S]) -> Kinematics<T, W> {
+        let heave = s[0];
+        let heave_velocity = s[1];
+        let mut k = Kinematics {
+            body_velocity: [heave_velocity; W],
+            stroke_velocity: [T::splat(0.0); W],
+            stroke: [T::splat(0.0); W],
+            wheel_velocity: [T::splat(0.0); W],
+            wheel_displacement: [T::splat(0.0); W],
+        };
+        for w in 0..W {
+            let (mount, mount_velocity) = if Self::HAS_PITCH {
+                // Mount displacement and velocity x1 -/+ d*theta (eqs 4.10-4.11).
+                (heave + s[2] * self.lever[w], heave_velocity + s[3] * self.lever[w])
+            } else {
+                (heave, heave_velocity)
+            };
+            let x2 = s[Self::WHEEL_OFFSET + 2 * w];
+            let v2 = s[Self::WHEEL_OFFSET + 2 * w + 1];
+            k.body_velocity[w] = mount_velocity;
+            k.stroke[w] = mount - x2; // D_rel, eqs 4.32-4.33
+            k.stroke_velocity[w] = mount_velocity - v2; // V_rel, eqs 4.12-4.13
+            k.wheel_velocity[w] = v2;
+            k.wheel_displacement[w] = x2;
+        }
+        k
+    }
+
+    /// Evaluate the equations of motion at state `s` with damping coefficients `c` (N*s/m) and
+    /// road heights `road` (m) under each tyre. Returns the state derivative and the outputs.
+    #[inline(always)]
+    pub fn eval<T: Real>(&self, s: &[T; S], c: &[T; W], road: &[T; W]) -> ([T; S], Outputs<T, W>) {
+        let kin = self.kinematics(s);
+        let zero = T::splat(0.0);
+        let limit = self.options.travel_limit;
+        let bump_stop_stiffness = self.options.bump_stop_stiffness;
+        let mut heave_force = zero;
+        let mut pitch_moment = zero;
+        let mut out = Outputs {
+            kinematics: kin,
+            heave_acc: zero,
+            pitch_acc: zero,
+            body_acc: [zero; W],
+            wheel_acc: [zero; W],
+            damper_force: [zero; W],
+            tire_force: [zero; W],
+            bump_stop_force: [zero; W],
+        };
+        for w in 0..W {
+            let stroke = kin.stroke[w];
+            // F_d = c_d * V_rel (eqs 2.6, 2.21, 2.22).
+            let damper = c[w] * kin.stroke_velocity[w];
+            // Bump stop: a stiff spring acting on the stroke beyond +/- travel_limit.
+            let excess = (stroke - limit).max(zero) + (stroke + limit).min(zero);
+            let bump_stop = excess * bump_stop_stiffness;
+            // Total force the suspension exerts, pushing body and wheel apart when positive:
+            // k_s*D_rel + F_d (+ bump stop), the suspension terms of eqs 2.4-2.5 and 2.17-2.20.
+            let force = stroke * self.spring_stiffness[w] + damper + bump_stop;
+            // Tyre: k_t*(x_in - x2) (eqs 2.5, 2.19, 2.20), floored at -static load with lift-off.
+            let tire = ((road[w] - kin.wheel_displacement[w]) * self.tire_stiffness[w])
+                .max(T::splat(self.tire_force_floor[w]));
+            // M_u x2_ddot = suspension force + tyre force (eqs 2.5, 2.19, 2.20).
+            out.wheel_acc[w] = (force + tire) * self.inv_unsprung_mass[w];
+            out.damper_force[w] = damper;
+            out.tire_force[w] = tire;
+            out.bump_stop_force[w] = bump_stop;
+            heave_force -= force;
+            if Self::HAS_PITCH {
+                pitch_moment -= force * self.lever[w];
+            }
+        }
+        // M_s x1_ddot = -sum of suspension forces (eqs 2.4, 2.17).
+        out.heave_acc = heave_force * self.inv_sprung_mass;
+        // I_yy theta_ddot = d_a*F_f - d_b*F_r (eq 2.18), i.e. -sum(lever * force).
+        out.pitch_acc = if Self::HAS_PITCH { pitch_moment * self.inv_pitch_inertia } else { zero };
+        for w in 0..W {
+            out.body_acc[w] =
+                if Self::HAS_PITCH { out.heave_acc + out.pitch_acc * self.lever[w] } else { out.heave_acc };
+        }
+
+        let mut ds = [zero; S];
+        ds[0] = s[1];
+        ds[1] = out.heave_acc;
+        if Self::HAS_PITCH {
+            ds[2] = s[3];
+            ds[3] = out.pitch_acc;
+        }
+        for w in 0..W {
+            ds[Self::WHEEL_OFFSET + 2 * w] = s[Self::WHEEL_OFFSET + 2 * w + 1];
+            ds[Self::WHEEL_OFFSET + 2 * w + 1] = out.wheel_acc[w];
+        }
+        (ds, out)
+    }
+
+    /// State derivative only (the outputs are optimised away after inlining).
+    #[inline(always)]
+    pub fn derivative<T: Real>(&self, s: &[T; S], c: &[T; W], road: &[T; W]) -> [T; S] {
+        self.eval(s, c, road).0
+    }
+
+    /// State at static equilibrium on a road whose heights under the tyres are `road` (m):
+    /// wheels on the road, springs at their static length, everything at rest.
+    pub fn equilibrium_on<T: Real>(&self, road: &[T; W]) -> [T; S] {
+        let zero = T::splat(0.0);
+        let mut s = [zero; S];
+        if Self::HAS_PITCH {
+            // Mounts at the road heights: x1 + lever*theta = road.
+            let span = self.lever[1] - self.lever[0];
+            let theta = (road[1] - road[0]) * (1.0 / span);
+            s[2] = theta;
+            s[0] = road[0] - theta * self.lever[0];
+        } else {
+            s[0] = road[0];
+        }
+        for w in 0..W {
+            s[Self::WHEEL_OFFSET + 2 * w] = road[w];
+        }
+        s
+    }
+
+    /// Total mechanical energy (J) of state `s` over road heights `road`: kinetic energy plus
+    /// the potential energy of springs, tyres (linear) and bump stops. Gravity cancels against
+    /// the static preload because displacements are measured from equilibrium.
+    pub fn energy(&self, s: &[f64; S], road: &[f64; W]) -> f64 {
+        let kin = self.kinematics(s);
+        let p = &self.params;
+        let mut e = 0.5 * p.sprung_mass * s[1] * s[1];
+        if Self::HAS_PITCH {
+            e += 0.5 * p.pitch_inertia * s[3] * s[3];
+        }
+        for w in 0..W {
+            let limit = self.options.travel_limit;
+            let stroke = kin.stroke[w];
+            let excess = (stroke - limit).max(0.0) + (stroke + limit).min(0.0);
+            let tire = kin.wheel_displacement[w] - road[w];
+            e += 0.5 * p.axles[w].unsprung_mass * kin.wheel_velocity[w] * kin.wheel_velocity[w]
+                + 0.5 * self.spring_stiffness[w] * stroke * stroke
+                + 0.5 * self.options.bump_stop_stiffness * excess * excess
+                + 0.5 * self.tire_stiffness[w] * tire * tire;
+        }
+        e
+    }
+}
+
+/// Undamped natural frequencies (rad/s) of the body and wheel-hop modes of the linear model,
+/// a quick measure used for documentation and defaults: sqrt(k_s/M_s) and sqrt((k_s+k_t)/M_u)
+/// of each axle (quarter-car approximation).
+pub fn corner_frequencies(params: &VehicleParams, wheel: usize) -> (f64, f64) {
+    let axle = &params.axles[wheel];
+    let body_mass = match params.model {
+        ModelKind::Quarter => params.sprung_mass,
+        ModelKind::Half => {
+            let share = if wheel == 0 { params.cg_to_rear_axle } else { params.cg_to_front_axle };
+            params.sprung_mass * share / params.wheelbase()
+        }
+    };
+    ((axle.spring_stiffness / body_mass).sqrt(), ((axle.spring_stiffness + axle.tire_stiffness) / axle.unsprung_mass).sqrt())
+}
+
+#[cfg(test)]
+pub(crate) mod testing {
+    //! Open-loop runs for the model tests.
+    use super::Vehicle;
+    use crate::integrate::{StageTime, rk4_step};
+
+    /// Integrate from `initial` with constant damping `c` under the road `road(t)` (m).
+    /// Returns the state at every step, including the initial one.
+    pub fn run_from<const W: usize, const S: usize>(
+        car: &Vehicle<W, S>,
+        initial: [f64; S],
+        c: [f64; W],
+        dt: f64,
+        duration: f64,
+        road: impl Fn(f64) -> [f64; W],
+    ) -> Vec<[f64; S]> {
+        let n = (duration / dt).round() as usize;
+        let mut s = initial;
+        let mut states = vec![s];
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let k1 = car.derivative(&s, &c, &road(t));
+            s = rk4_step(&s, &k1, dt, |x, stage| {
+                let tt = match stage {
+                    StageTime::Mid => t + 0.5 * dt,
+                    StageTime::End => t + dt,
+                };
+                car.derivative(x, &c, &road(tt))
+            });
+            states.push(s);
+        }
+        states
+    }
+
+    /// Integrate from rest at equilibrium.
+    pub fn run_constant_damping<const W: usize, const S: usize>(
+        car: &Vehicle<W, S>,
+        c: [f64; W],
+        dt: f64,
+        duration: f64,
+        road: impl Fn(f64) -> [f64; W],
+    ) -> Vec<[f64; S]> {
+        run_from(car, [0.0; S], c, dt, duration, road)
+    }
+
+    /// Amplitude of the component at `omega` of state entry `index` over the last `window`
+    /// seconds (a whole number of periods), by projection on sin and cos.
+    pub fn fitted_amplitude<const S: usize>(states: &[[f64; S]], index: usize, dt: f64, omega: f64, window: f64) -> f64 {
+        let n = (window / dt).round() as usize;
+        let start = states.len() - 1 - n;
+        let (mut a, mut b) = (0.0, 0.0);
+        for k in start..start + n {
+            let t = k as f64 * dt;
+            a += states[k][index] * (omega * t).sin();
+            b += states[k][index] * (omega * t).cos();
+        }
+        2.0 * (a * a + b * b).sqrt() / n as f64
+    }
+}
