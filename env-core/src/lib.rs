@@ -9,6 +9,8 @@ pub mod error;
 pub mod integrate;
 pub mod model;
 pub mod params;
+pub mod random;
 pub mod real;
+pub mod road;
 
 pub use error::{Error, Result};

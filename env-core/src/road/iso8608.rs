@@ -1,0 +1,408 @@
+//! ISO 8608 random road profiles by random-phase spectral synthesis (thesis section 5.5.2).
+//!
+//! The displacement PSD is `Gd(n) = Gd(n0) (n/n0)^-w` (eq 5.5) with n0 = 0.1 cycles/m. A profile
+//! of N samples spaced dx is the sum of eq 5.12,
+//! `h(x) = sum_i A_i cos(2 pi n_i x + phi_i)`, `n_i = i/(N dx)`, with uniform random phases; the
+//! sum over all i is one inverse real FFT (realfft over rustfft), not N^2 work. The profile is
+//! periodic with period N dx.
+//!
+//! Road classes A..H use the geometric mean of each ISO class, Gd(n0) = 16e-6 * 4^k m^3
+//! (A = 16e-6, B = 64e-6, ..., H = 262144e-6). The thesis' eq 5.13, with its integer k = 3..9,
+//! is the same sum with Gd(n0) = 2^(2k-1) * 1e-6 (the class upper limits), see
+//! [`Iso8608::thesis_k`].
+
+use std::sync::Arc;
+
+use realfft::num_complex::Complex;
+use realfft::{ComplexToReal, RealFftPlanner};
+
+use crate::error::{Error, Result, require_positive};
+use crate::random::{EnvRng, uniform01};
+
+/// Reference spatial frequency n0 (cycles/m).
+pub const N0: f64 = 0.1;
+/// Road class letters, smoothest first.
+pub const CLASSES: [char; 8] = ['A', 'B', 'C', 'D', 'E', 'F', 'G', 'H'];
+
+/// How each term's amplitude A_i is obtained from the PSD.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SpectralWeighting {
+    /// A_i^2 = 2 * (integral of Gd over the bin [n_i - dn/2, n_i + dn/2] cut to the band).
+    /// For narrow bins this is eq 5.12; it also gives the exact band variance for short roads,
+    /// where Gd varies strongly across the lowest bins. The default.
+    BinIntegral,
+    /// A_i^2 = 2 dn Gd(n_i) for n_i in the band: eq 5.12 (and eq 5.13) literally.
+    PointSample,
+}
+
+impl SpectralWeighting {
+    /// Parse "bin_integral" / "point_sample".
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "bin_integral" => Ok(Self::BinIntegral),
+            "point_sample" => Ok(Self::PointSample),
+            other => Err(Error::invalid(
+                "spectral_weighting",
+                format!("must be \"bin_integral\" or \"point_sample\", got {other:?}"),
+            )),
+        }
+    }
+}
+
+/// The displacement PSD of an ISO 8608 road and the band that is synthesised.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Iso8608 {
+    /// Gd(n0), the PSD at n0 = 0.1 cycles/m (m^3).
+    pub gd_n0: f64,
+    /// Waviness w (the PSD slope); 2 in ISO 8608 and the thesis.
+    pub waviness: f64,
+    /// Lowest spatial frequency synthesised (cycles/m).
+    pub n_min: f64,
+    /// Highest spatial frequency synthesised (cycles/m).
+    pub n_max: f64,
+    /// Amplitude of each term.
+    pub weighting: SpectralWeighting,
+}
+
+impl Iso8608 {
+    /// Default band lower limit (cycles/m).
+    pub const DEFAULT_N_MIN: f64 = 0.011;
+    /// Default band upper limit (cycles/m).
+    pub const DEFAULT_N_MAX: f64 = 2.83;
+
+    /// PSD with the default waviness, band and weighting.
+    pub fn with_gd_n0(gd_n0: f64) -> Result<Self> {
+        let spec = Self {
+            gd_n0,
+            waviness: 2.0,
+            n_min: Self::DEFAULT_N_MIN,
+            n_max: Self::DEFAULT_N_MAX,
+            weighting: SpectralWeighting::BinIntegral,
+        };
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Geometric-mean Gd(n0) of a road class "A".."H" (m^3).
+    pub fn class_gd_n0(class: &str) -> Result<f64> {
+        let index = match class.trim() {
+            c if c.len() == 1 => CLASSES.iter().position(|&k| k.eq_ignore_ascii_case(&c.chars().next().unwrap())),
+            _ => None,
+        };
+        match index {
+            Some(i) => Ok(16e-6 * 4f64.powi(i as i32)),
+            None => Err(Error::invalid("road_class", format!("must be one of A, B, C, D, E, F, G, H, got {class:?}"))),
+        }
+    }
+
+    /// PSD of road class "A".."H".
+    pub fn class(class: &str) -> Result<Self> {
+        Self::with_gd_n0(Self::class_gd_n0(class)?)
+    }
+
+    /// The thesis' parametrisation, eq 5.13 with integer k = 3..9: Gd(n0) = 2^(2k-1) * 1e-6.
+    pub fn thesis_k(k: i64) -> Result<Self> {
+        if !(3..=9).contains(&k) {
+            return Err(Error::invalid("thesis_k", format!("must be an integer from 3 to 9 (eq 5.13), got {k}")));
+        }
+        Self::with_gd_n0(2f64.powi(2 * k as i32 - 1) * 1e-6)
+    }
+
+    /// Check the PSD parameters.
+    pub fn validate(&self) -> Result<()> {
+        require_positive("gd_n0", self.gd_n0)?;
+        require_positive("waviness", self.waviness)?;
+        require_positive("n_min", self.n_min)?;
+        require_positive("n_max", self.n_max)?;
+        if self.n_min >= self.n_max {
+            return Err(Error::invalid("n_min", format!("must be < n_max ({}), got {}", self.n_max, self.n_min)));
+        }
+        Ok(())
+    }
+
+    /// Gd(n) (m^3), eq 5.5.
+    #[inline]
+    pub fn psd(&self, n: f64) -> f64 {
+        self.gd_n0 * (n / N0).powf(-self.waviness)
+    }
+
+    /// Integral of Gd over [a, b] (m^2), in closed form.
+    pub fn band_power(&self, a: f64, b: f64) -> f64 {
+        if b <= a {
+            return 0.0;
+        }
+        let scale = self.gd_n0 * N0.powf(self.waviness);
+        if (self.waviness - 1.0).abs() < 1e-12 {
+            scale * (b / a).ln()
+        } else {
+            let e = 1.0 - self.waviness;
+            scale * (b.powf(e) - a.powf(e)) / e
+        }
+    }
+
+    /// RMS height of the band-limited profile (m): sqrt(integral of Gd over the band); for
+    /// w = 2 this is sqrt(Gd(n0) n0^2 (1/n_min - 1/n_max)).
+    pub fn rms(&self) -> f64 {
+        self.band_power(self.n_min, self.n_max).sqrt()
+    }
+}
+
+/// A reusable synthesiser of profiles with a fixed PSD, sample count and spacing.
+///
+/// Holds the FFT plan and the term amplitudes, so generating a profile costs one inverse real
+/// FFT plus one random phase per term. Safe to share between threads; each caller brings its
+/// own [`SynthScratch`].
+#[derive(Clone)]
+pub struct Synthesizer {
+    spec: Iso8608,
+    n_samples: usize,
+    dx: f64,
+    /// A_i / 2 for i = 0..=N/2 (the factor 1/2 because the inverse real FFT adds the conjugate).
+    half_amplitudes: Vec<f64>,
+    first_bin: usize,
+    last_bin: usize,
+    plan: Arc<dyn ComplexToReal<f64>>,
+}
+
+impl std::fmt::Debug for Synthesizer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Synthesizer").field("spec", &self.spec).field("n_samples", &self.n_samples).field("dx", &self.dx).finish()
+    }
+}
+
+/// Per-caller working memory of a [`Synthesizer`].
+#[derive(Default)]
+pub struct SynthScratch {
+    spectrum: Vec<Complex<f64>>,
+    fft: Vec<Complex<f64>>,
+}
+
+impl Synthesizer {
+    /// Prepare the synthesis of `n_samples` heights spaced `dx` metres.
+    pub fn new(spec: Iso8608, n_samples: usize, dx: f64) -> Result<Self> {
+        spec.validate()?;
+        require_positive("road_dx", dx)?;
+        if n_samples < 4 {
+            return Err(Error::invalid("length", format!("must cover at least 4 samples of road_dx, got {n_samples}")));
+        }
+        if n_samples > 1 << 28 {
+            return Err(Error::invalid("length", format!("too long: {n_samples} samples (at most 2^28)")));
+        }
+        let nyquist = 0.5 / dx;
+        if spec.n_max >= nyquist {
+            return Err(Error::invalid(
+                "road_dx",
+                format!("must be < 1/(2 n_max) = {} m to resolve n_max = {} cycles/m, got {dx}", 0.5 / spec.n_max, spec.n_max),
+            ));
+        }
+        let dn = 1.0 / (n_samples as f64 * dx);
+        let half = n_samples / 2;
+        let mut half_amplitudes = vec![0.0; half + 1];
+        let (mut first_bin, mut last_bin) = (usize::MAX, 0);
+        // Bins 1..N/2-1 (never DC, never the Nyquist bin, which has no phase).
+        for i in 1..half {
+            let centre = i as f64 * dn;
+            let power = match spec.weighting {
+                SpectralWeighting::BinIntegral => {
+                    let lo = (centre - 0.5 * dn).max(spec.n_min);
+                    let hi = (centre + 0.5 * dn).min(spec.n_max);
+                    spec.band_power(lo, hi)
+                }
+                SpectralWeighting::PointSample => {
+                    if centre >= spec.n_min && centre <= spec.n_max { dn * spec.psd(centre) } else { 0.0 }
+                }
+            };
+            if power > 0.0 {
+                // A_i = sqrt(2 * power) (eqs 5.11-5.12), halved for the Hermitian inverse FFT.
+                half_amplitudes[i] = 0.5 * (2.0 * power).sqrt();
+                first_bin = first_bin.min(i);
+                last_bin = i;
+            }
+        }
+        if first_bin == usize::MAX {
+            return Err(Error::invalid(
+                "length",
+                format!("the road (N*dx = {} m) is too short to hold any wavelength of the band", n_samples as f64 * dx),
+            ));
+        }
+        let plan = RealFftPlanner::<f64>::new().plan_fft_inverse(n_samples);
+        Ok(Self { spec, n_samples, dx, half_amplitudes, first_bin, last_bin, plan })
+    }
+
+    /// Number of samples per profile.
+    pub fn n_samples(&self) -> usize {
+        self.n_samples
+    }
+    /// Sample spacing (m).
+    pub fn dx(&self) -> f64 {
+        self.dx
+    }
+    /// The PSD.
+    pub fn spec(&self) -> &Iso8608 {
+        &self.spec
+    }
+
+    /// Variance of every profile this synthesiser makes (m^2): sum of A_i^2 / 2.
+    pub fn variance(&self) -> f64 {
+        self.half_amplitudes.iter().map(|h| 2.0 * h * h).sum()
+    }
+
+    /// Write a new profile (heights in m, `n_samples` of them) into `out`, drawing one uniform
+    /// phase per term from `rng`, lowest spatial frequency first.
+    pub fn generate(&self, rng: &mut EnvRng, scratch: &mut SynthScratch, out: &mut Vec<f64>) {
+        let half = self.n_samples / 2;
+        scratch.spectrum.clear();
+        scratch.spectrum.resize(half + 1, Complex::new(0.0, 0.0));
+        for i in self.first_bin..=self.last_bin {
+            let phase = 2.0 * std::f64::consts::PI * uniform01(rng);
+            let (sin, cos) = phase.sin_cos();
+            let a = self.half_amplitudes[i];
+            scratch.spectrum[i] = Complex::new(a * cos, a * sin);
+        }
+        out.clear();
+        out.resize(self.n_samples, 0.0);
+        scratch.fft.resize(self.plan.get_scratch_len(), Complex::new(0.0, 0.0));
+        // The DC and Nyquist terms are exactly zero, so the transform cannot fail.
+        self.plan
+            .process_with_scratch(&mut scratch.spectrum, out, &mut scratch.fft)
+            .expect("spectrum and output lengths match the plan");
+    }
+}
+
+/// The smallest length >= n whose only prime factors are 2, 3 and 5 (fast FFT sizes).
+pub fn next_fast_len(n: usize) -> usize {
+    let mut m = n.max(2);
+    loop {
+        let mut r = m;
+        for p in [2, 3, 5] {
+            while r % p == 0 {
+                r /= p;
+            }
+        }
+        if r == 1 {
+            return m;
+        }
+        m += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::random::rng_from_seed;
+    use realfft::RealFftPlanner;
+
+    fn profile(spec: Iso8608, n: usize, dx: f64, seed: u64) -> Vec<f64> {
+        let synth = Synthesizer::new(spec, n, dx).unwrap();
+        let mut out = Vec::new();
+        synth.generate(&mut rng_from_seed(seed), &mut SynthScratch::default(), &mut out);
+        out
+    }
+
+    fn rms(x: &[f64]) -> f64 {
+        (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
+    }
+
+    #[test]
+    fn class_values_and_thesis_k_agree() {
+        assert_eq!(Iso8608::class_gd_n0("A").unwrap(), 16e-6);
+        assert!((Iso8608::class_gd_n0("h").unwrap() - 262_144e-6).abs() < 1e-12);
+        // eq 5.13: k = 3 is Gd(n0) = 32e-6, the A/B class limit.
+        assert!((Iso8608::thesis_k(3).unwrap().gd_n0 - 32e-6).abs() < 1e-18);
+        assert!(Iso8608::thesis_k(10).is_err());
+        assert_eq!(Iso8608::class("Z").unwrap_err().name, "road_class");
+    }
+
+    #[test]
+    fn eq_5_13_is_eq_5_12_with_the_thesis_gd() {
+        // sqrt(dn) 2^k 1e-3 (n0/n) == sqrt(2 dn Gd(n)) with Gd(n0) = 2^(2k-1) 1e-6.
+        let k = 5;
+        let spec = Iso8608::thesis_k(k).unwrap();
+        let (dn, n): (f64, f64) = (1.0 / 250.0, 0.37);
+        let eq_5_13 = dn.sqrt() * 2f64.powi(k as i32) * 1e-3 * (N0 / n);
+        let eq_5_12 = (2.0 * dn * spec.psd(n)).sqrt();
+        assert!((eq_5_13 - eq_5_12).abs() < 1e-15 * eq_5_12.max(1.0));
+    }
+
+    #[test]
+    fn rms_matches_the_closed_form() {
+        for (class, expected_mm) in [("A", 3.8), ("C", 15.2)] {
+            let spec = Iso8608::class(class).unwrap();
+            assert!((spec.rms() * 1e3 - expected_mm).abs() < 0.05, "{class}: {}", spec.rms());
+            let z = profile(spec, 400_000, 0.05, 7);
+            let rel = (rms(&z) - spec.rms()).abs() / spec.rms();
+            assert!(rel < 0.05, "class {class}: rms {} vs {}", rms(&z), spec.rms());
+        }
+        // Point sampling (eq 5.12 literally) also converges for a long road.
+        let literal = Iso8608 { weighting: SpectralWeighting::PointSample, ..Iso8608::class("C").unwrap() };
+        let z = profile(literal, 400_000, 0.05, 8);
+        assert!((rms(&z) - literal.rms()).abs() / literal.rms() < 0.05);
+    }
+
+    #[test]
+    fn welch_psd_is_within_20_percent_of_gd_in_every_octave() {
+        let spec = Iso8608::class("C").unwrap();
+        let dx = 0.05;
+        let z = profile(spec, 1_600_000, dx, 3);
+        let seg = 1 << 15;
+        let window: Vec<f64> =
+            (0..seg).map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / seg as f64).cos()).collect();
+        let w2: f64 = window.iter().map(|w| w * w).sum();
+        let fft = RealFftPlanner::<f64>::new().plan_fft_forward(seg);
+        let mut psd = vec![0.0; seg / 2 + 1];
+        let mut count = 0;
+        let mut buf = vec![0.0; seg];
+        let mut spec_out = fft.make_output_vec();
+        let mut start = 0;
+        while start + seg <= z.len() {
+            for i in 0..seg {
+                buf[i] = z[start + i] * window[i];
+            }
+            fft.process(&mut buf, &mut spec_out).unwrap();
+            for (p, c) in psd.iter_mut().zip(&spec_out) {
+                // One-sided PSD in m^3 (per cycle/m): 2 |X|^2 dx / sum(w^2).
+                *p += 2.0 * c.norm_sqr() * dx / w2;
+            }
+            count += 1;
+            start += seg / 2;
+        }
+        let dn = 1.0 / (seg as f64 * dx);
+        let mut lo = spec.n_min;
+        while lo * 2.0 <= spec.n_max {
+            let hi = lo * 2.0;
+            let bins: Vec<usize> = (1..psd.len()).filter(|&i| (i as f64 * dn) >= lo && (i as f64 * dn) < hi).collect();
+            let measured: f64 = bins.iter().map(|&i| psd[i] / count as f64).sum::<f64>() / bins.len() as f64;
+            let expected: f64 = bins.iter().map(|&i| spec.psd(i as f64 * dn)).sum::<f64>() / bins.len() as f64;
+            let rel = (measured - expected).abs() / expected;
+            assert!(rel < 0.2, "octave [{lo:.4}, {hi:.4}) cycles/m: PSD {measured:.3e} vs Gd {expected:.3e}");
+            lo = hi;
+        }
+    }
+
+    #[test]
+    fn same_seed_same_profile_different_seed_different_profile() {
+        let spec = Iso8608::class("B").unwrap();
+        let a = profile(spec, 5000, 0.05, 42);
+        let b = profile(spec, 5000, 0.05, 42);
+        let c = profile(spec, 5000, 0.05, 43);
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(a.iter().zip(&c).any(|(x, y)| x != y));
+    }
+
+    #[test]
+    fn bad_inputs_are_rejected_with_names() {
+        let spec = Iso8608::class("A").unwrap();
+        assert_eq!(Synthesizer::new(spec, 1000, 0.5).unwrap_err().name, "road_dx");
+        assert_eq!(Synthesizer::new(spec, 2, 0.05).unwrap_err().name, "length");
+        assert_eq!(Iso8608::with_gd_n0(-1.0).unwrap_err().name, "gd_n0");
+        let bad_band = Iso8608 { n_min: 3.0, ..spec };
+        assert_eq!(bad_band.validate().unwrap_err().name, "n_min");
+    }
+
+    #[test]
+    fn fast_lengths() {
+        assert_eq!(next_fast_len(5000), 5000);
+        assert_eq!(next_fast_len(5003), 5120);
+        assert_eq!(next_fast_len(1), 2);
+    }
+}

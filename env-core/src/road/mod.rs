@@ -1,0 +1,11 @@
+//! Road inputs: ISO 8608 random profiles, the half-sine bump, and their sampling under the
+//! wheels (the rear wheel sees the front profile delayed by wheelbase / speed).
+
+pub mod bump;
+pub mod iso8608;
+pub mod profile;
+
+pub use bump::Bump;
+pub use iso8608::{Iso8608, SpectralWeighting, Synthesizer};
+pub use profile::{RoadGenerator, RoadProfile, RoadSpec, SampledProfile};
+pub use iso8608::SynthScratch;

@@ -1,0 +1,233 @@
+//! Realised road profiles and their sampling under the wheels.
+//!
+//! The front wheel travels at `speed` from its start position; the rear wheel follows the same
+//! track `wheelbase` metres behind, i.e. it sees the front profile delayed by wheelbase / speed.
+//! Random profiles are periodic (spectral synthesis makes them so), so a vehicle that drives
+//! past the end of the synthesised length continues seamlessly on the same road.
+
+use super::bump::Bump;
+use super::iso8608::{Iso8608, SynthScratch, Synthesizer, next_fast_len};
+use crate::error::{Error, Result, require_positive};
+use crate::random::EnvRng;
+
+/// What road to drive on. Random roads are realised from an RNG, see [`RoadGenerator`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RoadSpec {
+    /// A flat road (free vibration only).
+    Flat,
+    /// The half-sine bump of eq 5.1.
+    Bump(Bump),
+    /// An ISO 8608 random profile of at least `length` metres sampled every `dx` metres.
+    Iso8608 {
+        /// PSD and band.
+        psd: Iso8608,
+        /// Sample spacing (m).
+        dx: f64,
+        /// Minimum profile length (m); the synthesised length is rounded up to a fast FFT size.
+        length: f64,
+    },
+}
+
+/// A profile sampled at regular spacing and linearly interpolated, periodic with period N*dx.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SampledProfile {
+    /// N + 1 heights (m); the last repeats the first so interpolation never wraps an index.
+    heights: Vec<f64>,
+    dx: f64,
+    inv_dx: f64,
+}
+
+impl SampledProfile {
+    /// Take ownership of `heights` (m) spaced `dx` (m).
+    pub fn from_heights(mut heights: Vec<f64>, dx: f64) -> Self {
+        if let Some(&first) = heights.first() {
+            heights.push(first);
+        }
+        Self { heights, dx, inv_dx: 1.0 / dx }
+    }
+
+    /// The N synthesised heights (m), without the wrap-around copy.
+    pub fn heights(&self) -> &[f64] {
+        &self.heights[..self.heights.len().saturating_sub(1)]
+    }
+
+    /// Sample spacing (m).
+    pub fn dx(&self) -> f64 {
+        self.dx
+    }
+
+    /// Period of the profile (m).
+    pub fn period(&self) -> f64 {
+        self.heights().len() as f64 * self.dx
+    }
+
+    /// Height (m) at distance `x` (m), wrapping periodically.
+    #[inline]
+    pub fn height_at(&self, x: f64) -> f64 {
+        let n = self.heights.len() - 1;
+        let u = (x * self.inv_dx).rem_euclid(n as f64);
+        let i = (u as usize).min(n - 1);
+        let frac = u - i as f64;
+        let h0 = self.heights[i];
+        h0 + frac * (self.heights[i + 1] - h0)
+    }
+}
+
+/// A realised road.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RoadProfile {
+    /// Flat road.
+    Flat,
+    /// Analytic half-sine bump.
+    Bump(Bump),
+    /// Sampled random profile.
+    Sampled(SampledProfile),
+}
+
+impl RoadProfile {
+    /// Height (m) at distance `x` (m) along the road.
+    #[inline]
+    pub fn height_at(&self, x: f64) -> f64 {
+        match self {
+            Self::Flat => 0.0,
+            Self::Bump(b) => b.height_at(x),
+            Self::Sampled(p) => p.height_at(x),
+        }
+    }
+
+    /// Start position of the front wheel (m): on a random road the rear wheel starts at the
+    /// beginning of the profile; on the bump road the front wheel starts at 0, as in eq 5.1.
+    pub fn front_start(&self, wheelbase: f64) -> f64 {
+        match self {
+            Self::Sampled(_) => wheelbase,
+            _ => 0.0,
+        }
+    }
+
+    /// Road heights under the `W` wheels when the front wheel is at `front` (m); the rear wheel
+    /// is `wheelbase` behind.
+    #[inline]
+    pub fn under_wheels<const W: usize>(&self, front: f64, wheelbase: f64) -> [f64; W] {
+        std::array::from_fn(|w| self.height_at(front - w as f64 * wheelbase))
+    }
+}
+
+/// Realises roads of one spec over and over (one new random profile per episode).
+#[derive(Clone, Debug)]
+pub struct RoadGenerator {
+    kind: GeneratorKind,
+}
+
+#[derive(Clone, Debug)]
+enum GeneratorKind {
+    Flat,
+    Bump(Bump),
+    Iso(Synthesizer),
+}
+
+impl RoadGenerator {
+    /// Prepare the generation of `spec`.
+    pub fn new(spec: &RoadSpec) -> Result<Self> {
+        let kind = match *spec {
+            RoadSpec::Flat => GeneratorKind::Flat,
+            RoadSpec::Bump(b) => {
+                b.validate()?;
+                GeneratorKind::Bump(b)
+            }
+            RoadSpec::Iso8608 { psd, dx, length } => {
+                require_positive("road_dx", dx)?;
+                require_positive("road_length", length)?;
+                let wanted = (length / dx).ceil();
+                if !(wanted <= (1u64 << 28) as f64) {
+                    return Err(Error::invalid("road_length", format!("too long for road_dx = {dx} m: {wanted} samples")));
+                }
+                GeneratorKind::Iso(Synthesizer::new(psd, next_fast_len(wanted as usize), dx)?)
+            }
+        };
+        Ok(Self { kind })
+    }
+
+    /// Whether realising draws random numbers.
+    pub fn is_random(&self) -> bool {
+        matches!(self.kind, GeneratorKind::Iso(_))
+    }
+
+    /// The random-profile synthesiser, if any.
+    pub fn synthesizer(&self) -> Option<&Synthesizer> {
+        match &self.kind {
+            GeneratorKind::Iso(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// Realise a road into `profile`, reusing its memory. Random profiles are scaled by
+    /// `amplitude_scale` (sqrt of the ratio of the wanted Gd(n0) to the generator's).
+    pub fn realise_into(&self, rng: &mut EnvRng, scratch: &mut SynthScratch, amplitude_scale: f64, profile: &mut RoadProfile) {
+        match &self.kind {
+            GeneratorKind::Flat => *profile = RoadProfile::Flat,
+            GeneratorKind::Bump(b) => *profile = RoadProfile::Bump(*b),
+            GeneratorKind::Iso(synth) => {
+                let mut heights = match std::mem::replace(profile, RoadProfile::Flat) {
+                    RoadProfile::Sampled(p) => p.heights,
+                    _ => Vec::new(),
+                };
+                synth.generate(rng, scratch, &mut heights);
+                if amplitude_scale != 1.0 {
+                    for h in &mut heights {
+                        *h *= amplitude_scale;
+                    }
+                }
+                *profile = RoadProfile::Sampled(SampledProfile::from_heights(heights, synth.dx()));
+            }
+        }
+    }
+
+    /// Realise a fresh road.
+    pub fn realise(&self, rng: &mut EnvRng) -> RoadProfile {
+        let mut profile = RoadProfile::Flat;
+        self.realise_into(rng, &mut SynthScratch::default(), 1.0, &mut profile);
+        profile
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::random::rng_from_seed;
+
+    #[test]
+    fn sampled_profile_interpolates_and_wraps() {
+        let p = SampledProfile::from_heights(vec![0.0, 1.0, 0.0, -1.0], 0.5);
+        assert_eq!(p.period(), 2.0);
+        assert_eq!(p.height_at(0.25), 0.5);
+        assert_eq!(p.height_at(1.75), -0.5);
+        assert_eq!(p.height_at(2.25), 0.5);
+        assert_eq!(p.height_at(-0.25), -0.5);
+    }
+
+    #[test]
+    fn rear_wheel_sees_the_front_profile_delayed() {
+        let generator = RoadGenerator::new(&RoadSpec::Iso8608 { psd: Iso8608::class("C").unwrap(), dx: 0.05, length: 100.0 }).unwrap();
+        let road = generator.realise(&mut rng_from_seed(1));
+        let wheelbase = 2.814;
+        let speed = 60.0 / 3.6;
+        let delay = wheelbase / speed;
+        let start = road.front_start(wheelbase);
+        for t in [0.3, 1.0, 2.7] {
+            let now = road.under_wheels::<2>(start + speed * t, wheelbase);
+            let earlier = road.under_wheels::<2>(start + speed * (t - delay), wheelbase);
+            assert!((now[1] - earlier[0]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn bump_road_reaches_the_rear_after_wheelbase_over_speed() {
+        let road = RoadProfile::Bump(Bump::default());
+        let speed = 60.0 / 3.6;
+        let wheelbase = 2.814;
+        let mid = 0.15 / speed;
+        assert!((road.under_wheels::<2>(speed * mid, wheelbase)[0] - 0.1).abs() < 1e-12);
+        let rear = road.under_wheels::<2>(speed * (mid + wheelbase / speed), wheelbase)[1];
+        assert!((rear - 0.1).abs() < 1e-12);
+    }
+}
