@@ -4,13 +4,16 @@
 //! suspension system for road vehicle" (N. Bharadwaj, DTU 2016); equation numbers in comments
 //! refer to it.
 
+pub mod control;
 pub mod damper;
 pub mod error;
 pub mod integrate;
+pub mod metrics;
 pub mod model;
 pub mod params;
 pub mod random;
 pub mod real;
 pub mod road;
+pub mod simulate;
 
 pub use error::{Error, Result};

@@ -385,3 +385,145 @@ pub(crate) mod testing {
         2.0 * (a * a + b * b).sqrt() / n as f64
     }
 }
+
+impl<const W: usize, const S: usize> Vehicle<W, S> {
+    /// The state matrix A of the model linearised at `around` with damping `c` and the road
+    /// held at zero: ds/dt = A (s - around) + ds/dt(around). Obtained from [`Vehicle::derivative`]
+    /// itself (exactly, since the model is piecewise linear), so it never disagrees with it.
+    pub fn state_matrix(&self, around: &[f64; S], c: &[f64; W]) -> nalgebra::DMatrix<f64> {
+        let h = 1e-7;
+        let road = [0.0; W];
+        let base = self.derivative(around, c, &road);
+        let mut a = nalgebra::DMatrix::zeros(S, S);
+        for j in 0..S {
+            let mut s = *around;
+            s[j] += h;
+            let d = self.derivative(&s, c, &road);
+            for i in 0..S {
+                a[(i, j)] = (d[i] - base[i]) / h;
+            }
+        }
+        a
+    }
+
+    /// Largest RK4 step (s) that is stable for every mode of the model, with the dampers at
+    /// either end of their range and, if enabled, the bump stops engaged. Beyond it the
+    /// integration blows up; the stiffest mode is the wheel hop on the tyre.
+    pub fn max_stable_dt(&self) -> f64 {
+        let c_min: [f64; W] = std::array::from_fn(|w| self.params.axles[w].c_min);
+        let c_max: [f64; W] = std::array::from_fn(|w| self.params.axles[w].c_max);
+        let mut points = vec![[0.0; S]];
+        if self.options.bump_stop_stiffness > 0.0 {
+            // Every stroke beyond the travel limit: the wheels pushed up into the bump stops.
+            let mut s = [0.0; S];
+            for w in 0..W {
+                s[Self::WHEEL_OFFSET + 2 * w] = 2.0 * self.options.travel_limit;
+            }
+            points.push(s);
+        }
+        let mut limit = f64::INFINITY;
+        for point in &points {
+            for c in [&c_min, &c_max] {
+                for lambda in self.state_matrix(point, c).complex_eigenvalues().iter() {
+                    limit = limit.min(rk4_stable_step(lambda.re, lambda.im));
+                }
+            }
+        }
+        limit
+    }
+
+    /// Check that `dt` (named `name`) is a stable RK4 step for this vehicle.
+    pub fn check_step(&self, name: &str, dt: f64) -> Result<()> {
+        crate::error::require_positive(name, dt)?;
+        let limit = self.max_stable_dt();
+        if dt >= limit {
+            return Err(Error::invalid(
+                name,
+                format!(
+                    "{dt} s is too large for this vehicle: RK4 is unstable for its stiffest mode beyond {limit:.3e} s \
+                     (the largest stable step); use a smaller step"
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Largest h with |R(lambda h)| <= 1 along the ray from 0 (RK4), for eigenvalue re + i im.
+fn rk4_stable_step(re: f64, im: f64) -> f64 {
+    let magnitude = (re * re + im * im).sqrt();
+    if magnitude == 0.0 {
+        return f64::INFINITY;
+    }
+    if re > 0.0 {
+        // An unstable mode of the physics itself: no step makes it decay.
+        return f64::INFINITY;
+    }
+    let stable = |h: f64| crate::integrate::rk4_amplification(re * h, im * h) <= 1.0 + 1e-12;
+    // The stability region spans at most |z| < 3 along any ray; scan then bisect.
+    let mut hi = 3.0 / magnitude;
+    let mut lo = 0.0;
+    let steps = 300;
+    for k in 1..=steps {
+        let h = hi * k as f64 / steps as f64;
+        if !stable(h) {
+            hi = h;
+            lo = hi * (k - 1) as f64 / k as f64;
+            break;
+        }
+        lo = h;
+    }
+    if lo == hi {
+        return hi;
+    }
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if stable(mid) { lo = mid } else { hi = mid }
+    }
+    lo
+}
+
+#[cfg(test)]
+mod stiffness_tests {
+    use super::half_car::HalfCar;
+    use super::quarter_car::QuarterCar;
+    use super::ModelOptions;
+    use crate::params::VehicleParams;
+
+    #[test]
+    fn default_vehicles_allow_millisecond_steps_and_reject_huge_ones() {
+        let half = HalfCar::new(&VehicleParams::thesis_half(), ModelOptions::default()).unwrap();
+        let limit = half.max_stable_dt();
+        // Wheel hop about 70 rad/s with strong damping: the limit is a few tens of ms.
+        assert!(limit > 5e-3 && limit < 5e-2, "{limit}");
+        assert!(half.check_step("physics_dt", 1e-3).is_ok());
+        let err = half.check_step("physics_dt", 0.1).unwrap_err();
+        assert_eq!(err.name, "physics_dt");
+        assert!(err.message.contains("largest stable step"));
+        // A stiff bump stop lowers the limit.
+        let stiff = ModelOptions { bump_stop_stiffness: 5e6, travel_limit: 0.08, ..ModelOptions::default() };
+        let quarter = QuarterCar::new(&VehicleParams::thesis_quarter(), stiff).unwrap();
+        let soft = QuarterCar::new(&VehicleParams::thesis_quarter(), ModelOptions::default()).unwrap();
+        assert!(quarter.max_stable_dt() < 0.5 * soft.max_stable_dt());
+    }
+
+    #[test]
+    fn the_limit_is_sharp() {
+        // Stepping just below the limit stays bounded; just above it grows.
+        use crate::integrate::rk4_step;
+        let car = QuarterCar::new(&VehicleParams::thesis_quarter(), ModelOptions::linear()).unwrap();
+        let limit = car.max_stable_dt();
+        let grows = |dt: f64, c: [f64; 1]| {
+            let mut s = [0.0, 0.0, 0.01, 0.0];
+            for _ in 0..20_000 {
+                let k1 = car.derivative(&s, &c, &[0.0]);
+                s = rk4_step(&s, &k1, dt, |x, _| car.derivative(x, &c, &[0.0]));
+            }
+            // NaN (overflow) counts as growth.
+            !(s[2].abs() <= 0.01)
+        };
+        let (c_min, c_max) = ([car.params.axles[0].c_min], [car.params.axles[0].c_max]);
+        assert!(!grows(0.97 * limit, c_min) && !grows(0.97 * limit, c_max));
+        assert!(grows(1.03 * limit, c_min) || grows(1.03 * limit, c_max));
+    }
+}

@@ -1,0 +1,90 @@
+//! Semi-active control laws: each one a function of the signals measured at a damper,
+//! returning the damping coefficient to command (N*s/m), always within [c_min, c_max].
+//!
+//! The same definitions serve `simulate()` (evaluated at every integration step), the baseline
+//! policies of the environments (evaluated once per control step over a whole batch), and the
+//! tests. Sign conventions: the stroke velocity `V_rel` is positive in extension, the damper
+//! force `F_d = c * V_rel` pushes body and wheel apart, so the force on the body is `-F_d`.
+
+mod laws;
+
+pub use laws::{Law, LawInfo};
+
+/// Signals measured at one damper (from the observation, or from the state in `simulate()`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DamperSignals<T> {
+    /// Absolute body velocity at the mount, V_abs (m/s), eqs 4.10-4.11.
+    pub body_velocity: T,
+    /// Stroke velocity V_rel (m/s), eqs 4.12-4.13.
+    pub stroke_velocity: T,
+    /// Stroke (suspension deflection) D_rel (m), eqs 4.32-4.33.
+    pub stroke: T,
+    /// Absolute wheel velocity x2_dot (m/s).
+    pub wheel_velocity: T,
+    /// Vertical body acceleration at the mount (m/s^2), as an accelerometer reads it.
+    pub body_acceleration: T,
+}
+
+/// Constants of one damper and its suspension that the laws need.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DamperConstants {
+    /// Lowest coefficient (N*s/m).
+    pub c_min: f64,
+    /// Highest coefficient (N*s/m).
+    pub c_max: f64,
+    /// Skyhook gain (N*s/m).
+    pub c_sky: f64,
+    /// Groundhook gain (N*s/m).
+    pub c_gnd: f64,
+    /// Suspension spring stiffness k_s (N/m), used by the balance laws.
+    pub spring_stiffness: f64,
+}
+
+impl DamperConstants {
+    /// The constants of every damper of a vehicle, front first.
+    pub fn of_vehicle(params: &crate::params::VehicleParams) -> Vec<DamperConstants> {
+        params.axles[..params.n_wheels()]
+            .iter()
+            .map(|a| DamperConstants {
+                c_min: a.c_min,
+                c_max: a.c_max,
+                c_sky: a.c_sky,
+                c_gnd: a.c_gnd,
+                spring_stiffness: a.spring_stiffness,
+            })
+            .collect()
+    }
+}
+
+/// |V_rel| below this (m/s) counts as zero in the continuous laws, which then command c_min
+/// instead of dividing by it.
+pub const STROKE_VELOCITY_EPSILON: f64 = 1e-6;
+
+/// A controller of every damper of a vehicle.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Controller {
+    /// The same per-damper law at each damper.
+    Law(Law),
+}
+
+impl Controller {
+    /// Damping commands (N*s/m) for all `W` dampers from their measured signals; `state` and
+    /// `road` (the physical state and the road under the tyres) serve full-state laws.
+    #[inline]
+    pub fn damping<const W: usize, const S: usize>(
+        &self,
+        constants: &[DamperConstants; W],
+        signals: &[DamperSignals<f64>; W],
+        _state: &[f64; S],
+        _road: &[f64; W],
+    ) -> [f64; W] {
+        match self {
+            Self::Law(law) => std::array::from_fn(|w| law.damping(&constants[w], &signals[w])),
+        }
+    }
+
+    /// Check the controller was made for `model`.
+    pub fn check_model(&self, _model: crate::params::ModelKind) -> crate::Result<()> {
+        Ok(())
+    }
+}

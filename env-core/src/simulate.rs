@@ -1,0 +1,287 @@
+//! A closed-loop run entirely in Rust: the chosen law evaluated at every integration step (as
+//! in the thesis' bond-graph expressions), the states, forces and metrics recorded.
+
+use crate::control::{Controller, DamperConstants, DamperSignals};
+use crate::damper::Damper;
+use crate::error::{Error, Result, require_positive};
+use crate::integrate::{StageTime, rk4_step};
+use crate::metrics::{Accumulator, MetricConstants, WkFilter, settling_time, transmissibility};
+use crate::model::half_car::HalfCar;
+use crate::model::quarter_car::QuarterCar;
+use crate::model::{ModelOptions, Vehicle};
+use crate::params::{ModelKind, VehicleParams};
+use crate::random::rng_from_seed;
+use crate::road::{RoadGenerator, RoadSpec};
+
+/// Everything that defines a simulation.
+#[derive(Clone, Debug)]
+pub struct SimulationConfig {
+    /// Vehicle parameters (their `model` selects quarter or half car).
+    pub params: VehicleParams,
+    /// Tyre lift-off, travel limit, bump stop.
+    pub options: ModelOptions,
+    /// Road.
+    pub road: RoadSpec,
+    /// Seed of the random road.
+    pub seed: u64,
+    /// Forward speed (m/s).
+    pub speed: f64,
+    /// Simulated time (s).
+    pub duration: f64,
+    /// Integration step (s).
+    pub dt: f64,
+    /// Damper lag time constant (s); 0 for an ideal damper.
+    pub damper_tau: f64,
+    /// The control law.
+    pub controller: Controller,
+}
+
+/// Recorded time series (one sample per integration step, t = 0 .. duration) and metrics.
+/// Per-wheel series are stored row-major, `n_wheels` values per sample, front first.
+#[derive(Clone, Debug, Default)]
+pub struct SimulationResult {
+    /// Number of wheels.
+    pub n_wheels: usize,
+    /// Time (s).
+    pub t: Vec<f64>,
+    /// Body heave x1 (m).
+    pub heave: Vec<f64>,
+    /// Body heave acceleration (m/s^2).
+    pub heave_acc: Vec<f64>,
+    /// Pitch angle (rad); zeros for the quarter car.
+    pub pitch: Vec<f64>,
+    /// Pitch acceleration (rad/s^2); zeros for the quarter car.
+    pub pitch_acc: Vec<f64>,
+    /// Wheel acceleration (m/s^2).
+    pub wheel_acc: Vec<f64>,
+    /// Body acceleration at each mount (m/s^2).
+    pub body_acc: Vec<f64>,
+    /// Suspension deflection (stroke), positive in extension (m).
+    pub deflection: Vec<f64>,
+    /// Stroke velocity (m/s).
+    pub stroke_velocity: Vec<f64>,
+    /// Damping coefficient in effect (N*s/m).
+    pub damping: Vec<f64>,
+    /// Damper force (N).
+    pub damper_force: Vec<f64>,
+    /// Dynamic tyre force (contact force minus static load) (N).
+    pub tire_force: Vec<f64>,
+    /// Road height under each tyre (m).
+    pub road: Vec<f64>,
+    /// Frequencies of the transmissibility (Hz).
+    pub transmissibility_freq: Vec<f64>,
+    /// Transmissibility of acceleration, body at the mount over wheel, per wheel.
+    pub transmissibility: Vec<f64>,
+    /// Scalar metrics.
+    pub metrics: Vec<(String, f64)>,
+}
+
+/// Settling band of the settling-time metrics: 5 % of the peak.
+pub const SETTLING_FRACTION: f64 = 0.05;
+/// Highest frequency reported in the transmissibility (Hz).
+pub const TRANSMISSIBILITY_F_MAX: f64 = 30.0;
+/// Band over which the peak transmissibility is taken (Hz).
+pub const TRANSMISSIBILITY_PEAK_BAND: (f64, f64) = (0.5, 25.0);
+
+/// Run a simulation.
+pub fn simulate(config: &SimulationConfig) -> Result<SimulationResult> {
+    match config.params.model {
+        ModelKind::Quarter => run::<1, 4>(config, QuarterCar::new(&config.params, config.options)?),
+        ModelKind::Half => run::<2, 8>(config, HalfCar::new(&config.params, config.options)?),
+    }
+}
+
+fn run<const W: usize, const S: usize>(config: &SimulationConfig, car: Vehicle<W, S>) -> Result<SimulationResult> {
+    require_positive("speed_kmh", config.speed)?;
+    require_positive("duration", config.duration)?;
+    car.check_step("dt", config.dt)?;
+    let dt = config.dt;
+    let steps = (config.duration / dt).round();
+    if steps < 1.0 || steps > 5e7 {
+        return Err(Error::invalid("duration", format!("must hold between 1 and 5e7 steps of dt, got {steps}")));
+    }
+    let steps = steps as usize;
+    let constants = DamperConstants::of_vehicle(&config.params);
+    let constants: [DamperConstants; W] = std::array::from_fn(|w| constants[w]);
+    let damper = Damper::<W>::new(
+        std::array::from_fn(|w| constants[w].c_min),
+        std::array::from_fn(|w| constants[w].c_max),
+        config.damper_tau,
+        dt,
+    )?;
+    config.controller.check_model(config.params.model)?;
+    let generator = RoadGenerator::new(&config.road)?;
+    let profile = generator.realise(&mut rng_from_seed(config.seed));
+    let wheelbase = config.params.wheelbase();
+    let start = profile.front_start(wheelbase);
+    let speed = config.speed;
+    let road_at = |t: f64| profile.under_wheels::<W>(start + speed * t, wheelbase);
+
+    let metric_constants = MetricConstants {
+        dt,
+        inv_static_load: car.inv_static_load,
+        static_load: car.static_load,
+        travel_limit: config.options.travel_limit,
+        wk: WkFilter::new(dt),
+    };
+    let mut accumulator = Accumulator::<f64, W>::new();
+    let samples = steps + 1;
+    let mut r = SimulationResult { n_wheels: W, ..Default::default() };
+    for series in [&mut r.t, &mut r.heave, &mut r.heave_acc, &mut r.pitch, &mut r.pitch_acc] {
+        series.reserve_exact(samples);
+    }
+    for series in [
+        &mut r.wheel_acc,
+        &mut r.body_acc,
+        &mut r.deflection,
+        &mut r.stroke_velocity,
+        &mut r.damping,
+        &mut r.damper_force,
+        &mut r.tire_force,
+        &mut r.road,
+    ] {
+        series.reserve_exact(samples * W);
+    }
+
+    let mut state = car.equilibrium_on(&road_at(0.0));
+    let mut body_acc_sensor = [0.0; W];
+    let mut coefficient = [0.0; W];
+    for k in 0..samples {
+        let t = k as f64 * dt;
+        let kin = car.kinematics(&state);
+        let signals: [DamperSignals<f64>; W] = std::array::from_fn(|w| DamperSignals {
+            body_velocity: kin.body_velocity[w],
+            stroke_velocity: kin.stroke_velocity[w],
+            stroke: kin.stroke[w],
+            wheel_velocity: kin.wheel_velocity[w],
+            body_acceleration: body_acc_sensor[w],
+        });
+        let command = damper.clip(&config.controller.damping(&constants, &signals, &state, &road_at(t)));
+        if k == 0 {
+            // The damper starts settled on the first command.
+            coefficient = command;
+        }
+        let held = damper.respond(&mut coefficient, &command);
+        let road0 = road_at(t);
+        let (k1, out) = car.eval(&state, &held, &road0);
+        accumulator.push(&metric_constants, &out, state[0], if W == 2 { state[2] } else { 0.0 });
+
+        r.t.push(t);
+        r.heave.push(state[0]);
+        r.heave_acc.push(out.heave_acc);
+        r.pitch.push(if W == 2 { state[2] } else { 0.0 });
+        r.pitch_acc.push(out.pitch_acc);
+        for w in 0..W {
+            r.wheel_acc.push(out.wheel_acc[w]);
+            r.body_acc.push(out.body_acc[w]);
+            r.deflection.push(out.kinematics.stroke[w]);
+            r.stroke_velocity.push(out.kinematics.stroke_velocity[w]);
+            r.damping.push(held[w]);
+            r.damper_force.push(out.damper_force[w]);
+            r.tire_force.push(out.tire_force[w]);
+            r.road.push(road0[w]);
+        }
+        body_acc_sensor = out.body_acc;
+        if k + 1 < samples {
+            state = rk4_step(&state, &k1, dt, |s, stage| {
+                let tt = match stage {
+                    StageTime::Mid => t + 0.5 * dt,
+                    StageTime::End => t + dt,
+                };
+                car.derivative(s, &held, &road_at(tt))
+            });
+            if !state.iter().all(|x| x.is_finite()) {
+                return Err(Error::invalid("dt", format!("the state became non-finite at t = {t} s; use a smaller step")));
+            }
+        }
+    }
+
+    let mut metrics = accumulator.summary(0, &metric_constants).to_pairs();
+    metrics.push(("heave_settling_time".into(), settling_time(&r.heave, dt, SETTLING_FRACTION)));
+    metrics.push(("heave_acc_settling_time".into(), settling_time(&r.heave_acc, dt, SETTLING_FRACTION)));
+    let suffixes: &[&str] = if W == 2 { &["_front", "_rear"] } else { &[""] };
+    for w in 0..W {
+        let body: Vec<f64> = r.body_acc.iter().skip(w).step_by(W).copied().collect();
+        let wheel: Vec<f64> = r.wheel_acc.iter().skip(w).step_by(W).copied().collect();
+        let (freq, ratio) = transmissibility(&body, &wheel, dt, TRANSMISSIBILITY_F_MAX);
+        let (lo, hi) = TRANSMISSIBILITY_PEAK_BAND;
+        let peak = freq.iter().zip(&ratio).filter(|(f, _)| **f >= lo && **f <= hi).fold(0.0f64, |m, (_, v)| m.max(*v));
+        metrics.push((format!("transmissibility_peak{}", suffixes[w]), peak));
+        if w == 0 {
+            r.transmissibility_freq = freq;
+            r.transmissibility = vec![0.0; r.transmissibility_freq.len() * W];
+        }
+        for (i, v) in ratio.iter().enumerate() {
+            r.transmissibility[i * W + w] = *v;
+        }
+    }
+    r.metrics = metrics;
+    Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::Law;
+    use crate::road::{Bump, Iso8608};
+
+    fn config(model: ModelKind, road: RoadSpec, law: &str) -> SimulationConfig {
+        SimulationConfig {
+            params: VehicleParams::preset(model.default_preset(), model).unwrap(),
+            options: ModelOptions::linear(),
+            road,
+            seed: 0,
+            speed: 60.0 / 3.6,
+            duration: 3.0,
+            dt: 1e-3,
+            damper_tau: 0.0,
+            controller: Controller::Law(Law::from_name(law, &[]).unwrap()),
+        }
+    }
+
+    fn metric(r: &SimulationResult, name: &str) -> f64 {
+        r.metrics.iter().find(|(n, _)| n == name).unwrap_or_else(|| panic!("no metric {name}")).1
+    }
+
+    #[test]
+    fn dampers_never_inject_energy_for_any_law() {
+        let iso = RoadSpec::Iso8608 { psd: Iso8608::class("D").unwrap(), dx: 0.05, length: 100.0 };
+        for model in [ModelKind::Quarter, ModelKind::Half] {
+            for road in [RoadSpec::Bump(Bump::default()), iso] {
+                for law in Law::NAMES {
+                    let r = simulate(&config(model, road, law)).unwrap();
+                    let n = r.t.len();
+                    assert_eq!(r.damping.len(), n * r.n_wheels);
+                    for i in 0..r.damping.len() {
+                        let power = r.damper_force[i] * r.stroke_velocity[i];
+                        assert!(power >= 0.0, "{law}: F*v = {power} at sample {i}");
+                    }
+                    assert!(metric(&r, "dissipated_energy") >= 0.0);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn flat_road_passive_stays_at_rest() {
+        let r = simulate(&config(ModelKind::Half, RoadSpec::Flat, "passive")).unwrap();
+        assert!(r.heave.iter().all(|x| *x == 0.0));
+        assert_eq!(metric(&r, "heave_settling_time"), 0.0);
+    }
+
+    #[test]
+    fn bad_configurations_name_the_parameter() {
+        let mut c = config(ModelKind::Half, RoadSpec::Flat, "passive");
+        c.speed = -1.0;
+        assert_eq!(simulate(&c).unwrap_err().name, "speed_kmh");
+        let mut c = config(ModelKind::Half, RoadSpec::Flat, "passive");
+        c.dt = 0.5;
+        assert_eq!(simulate(&c).unwrap_err().name, "dt");
+        let mut c = config(ModelKind::Half, RoadSpec::Flat, "passive");
+        c.duration = 0.0;
+        assert_eq!(simulate(&c).unwrap_err().name, "duration");
+        let mut c = config(ModelKind::Half, RoadSpec::Flat, "passive");
+        c.damper_tau = -0.1;
+        assert_eq!(simulate(&c).unwrap_err().name, "damper_tau");
+    }
+}
