@@ -8,7 +8,10 @@ use env_core::simulate::{SimulationConfig, simulate};
 fn main() {
     for model in [ModelKind::Quarter, ModelKind::Half] {
         println!("{} car, half-sine bump at 60 km/h", model.name());
-        println!("{:<22} {:>10} {:>10} {:>12} {:>10} {:>8} {:>8}", "law", "heave_acc", "pitch_acc", "wheel_acc_f", "heave(mm)", "ts_x(s)", "T_peak");
+        println!(
+            "{:<22} {:>10} {:>10} {:>12} {:>10} {:>8} {:>8}",
+            "law", "heave_acc", "pitch_acc", "wheel_acc_f", "heave(mm)", "ts_x(s)", "T_peak"
+        );
         for law in Law::NAMES {
             let cfg = SimulationConfig {
                 params: VehicleParams::preset(model.default_preset(), model).unwrap(),
@@ -22,10 +25,33 @@ fn main() {
                 controller: Controller::Law(Law::from_name(law, &[]).unwrap()),
             };
             let r = simulate(&cfg).unwrap();
-            let m = |n: &str| r.metrics.iter().find(|(k, _)| k == n).map(|x| x.1).unwrap_or(f64::NAN);
-            let sfx = if model == ModelKind::Half { "_front" } else { "" };
-            let tp = if model == ModelKind::Half { "transmissibility_peak_rear" } else { "transmissibility_peak" };
-            println!("{:<22} {:>10.2} {:>10.2} {:>12.1} {:>10.2} {:>8.2} {:>8.2}", law, m("heave_acc_peak"), m("pitch_acc_peak"), m(&format!("wheel_acc_peak{sfx}")), 1e3 * m("heave_peak"), m("heave_settling_time"), m(tp));
+            let m = |n: &str| {
+                r.metrics
+                    .iter()
+                    .find(|(k, _)| k == n)
+                    .map(|x| x.1)
+                    .unwrap_or(f64::NAN)
+            };
+            let sfx = if model == ModelKind::Half {
+                "_front"
+            } else {
+                ""
+            };
+            let tp = if model == ModelKind::Half {
+                "transmissibility_peak_rear"
+            } else {
+                "transmissibility_peak"
+            };
+            println!(
+                "{:<22} {:>10.2} {:>10.2} {:>12.1} {:>10.2} {:>8.2} {:>8.2}",
+                law,
+                m("heave_acc_peak"),
+                m("pitch_acc_peak"),
+                m(&format!("wheel_acc_peak{sfx}")),
+                1e3 * m("heave_peak"),
+                m("heave_settling_time"),
+                m(tp)
+            );
         }
     }
 }

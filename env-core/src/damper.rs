@@ -28,7 +28,10 @@ impl<const W: usize> Damper<W> {
     /// Build for integration steps of `dt` seconds.
     pub fn new(c_min: [f64; W], c_max: [f64; W], tau: f64, dt: f64) -> Result<Self> {
         if !(tau.is_finite() && tau >= 0.0) {
-            return Err(Error::invalid("damper_tau", format!("must be a finite number >= 0 (s), got {tau}")));
+            return Err(Error::invalid(
+                "damper_tau",
+                format!("must be a finite number >= 0 (s), got {tau}"),
+            ));
         }
         let (retention, mean_retention) = if tau == 0.0 {
             (0.0, 0.0)
@@ -36,13 +39,21 @@ impl<const W: usize> Damper<W> {
             let r = (-dt / tau).exp();
             (r, tau / dt * (1.0 - r))
         };
-        Ok(Self { c_min, c_max, tau, retention, mean_retention })
+        Ok(Self {
+            c_min,
+            c_max,
+            tau,
+            retention,
+            mean_retention,
+        })
     }
 
     /// Clip a command to the damper's range (a real damper saturates).
     #[inline(always)]
     pub fn clip<T: Real>(&self, command: &[T; W]) -> [T; W] {
-        std::array::from_fn(|w| command[w].clamp_to(T::splat(self.c_min[w]), T::splat(self.c_max[w])))
+        std::array::from_fn(|w| {
+            command[w].clamp_to(T::splat(self.c_min[w]), T::splat(self.c_max[w]))
+        })
     }
 
     /// Advance the damper by one step under the (already clipped) command.
@@ -63,7 +74,11 @@ impl<const W: usize> Damper<W> {
     #[inline(always)]
     pub fn normalised(&self, w: usize, c: f64) -> f64 {
         let span = self.c_max[w] - self.c_min[w];
-        if span > 0.0 { (c - self.c_min[w]) / span } else { 0.0 }
+        if span > 0.0 {
+            (c - self.c_min[w]) / span
+        } else {
+            0.0
+        }
     }
 }
 
@@ -98,6 +113,9 @@ mod tests {
 
     #[test]
     fn negative_tau_is_rejected() {
-        assert_eq!(Damper::<1>::new([0.0], [1.0], -1.0, 1e-3).unwrap_err().name, "damper_tau");
+        assert_eq!(
+            Damper::<1>::new([0.0], [1.0], -1.0, 1e-3).unwrap_err().name,
+            "damper_tau"
+        );
     }
 }

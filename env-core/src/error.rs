@@ -14,7 +14,10 @@ pub struct Error {
 impl Error {
     /// Build an error for parameter `name`.
     pub fn invalid(name: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { name: name.into(), message: message.into() }
+        Self {
+            name: name.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -26,7 +29,10 @@ pub fn require_positive(name: &str, value: f64) -> Result<f64> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
     } else {
-        Err(Error::invalid(name, format!("must be a finite number > 0, got {value}")))
+        Err(Error::invalid(
+            name,
+            format!("must be a finite number > 0, got {value}"),
+        ))
     }
 }
 
@@ -35,7 +41,10 @@ pub fn require_non_negative(name: &str, value: f64) -> Result<f64> {
     if value.is_finite() && value >= 0.0 {
         Ok(value)
     } else {
-        Err(Error::invalid(name, format!("must be a finite number >= 0, got {value}")))
+        Err(Error::invalid(
+            name,
+            format!("must be a finite number >= 0, got {value}"),
+        ))
     }
 }
 
@@ -44,6 +53,9 @@ pub fn require_in_range(name: &str, value: f64, lo: f64, hi: f64) -> Result<f64>
     if value.is_finite() && value >= lo && value <= hi {
         Ok(value)
     } else {
-        Err(Error::invalid(name, format!("must be a finite number in [{lo}, {hi}], got {value}")))
+        Err(Error::invalid(
+            name,
+            format!("must be a finite number in [{lo}, {hi}], got {value}"),
+        ))
     }
 }

@@ -21,18 +21,28 @@ pub struct Biquad {
 }
 
 impl Biquad {
-    const IDENTITY: Self = Self { b: [1.0, 0.0, 0.0], a: [0.0, 0.0] };
+    const IDENTITY: Self = Self {
+        b: [1.0, 0.0, 0.0],
+        a: [0.0, 0.0],
+    };
 
     /// Bilinear transform of the analog section (n0 + n1 s + n2 s^2) / (d0 + d1 s + d2 s^2),
     /// prewarped to be exact at `prewarp` rad/s, for sample rate `fs` (Hz).
     pub fn bilinear(numerator: [f64; 3], denominator: [f64; 3], prewarp: f64, fs: f64) -> Self {
         let k = prewarp / (prewarp / (2.0 * fs)).tan();
         let map = |c: [f64; 3]| {
-            [c[0] + c[1] * k + c[2] * k * k, 2.0 * c[0] - 2.0 * c[2] * k * k, c[0] - c[1] * k + c[2] * k * k]
+            [
+                c[0] + c[1] * k + c[2] * k * k,
+                2.0 * c[0] - 2.0 * c[2] * k * k,
+                c[0] - c[1] * k + c[2] * k * k,
+            ]
         };
         let b = map(numerator);
         let a = map(denominator);
-        Self { b: [b[0] / a[0], b[1] / a[0], b[2] / a[0]], a: [a[1] / a[0], a[2] / a[0]] }
+        Self {
+            b: [b[0] / a[0], b[1] / a[0], b[2] / a[0]],
+            a: [a[1] / a[0], a[2] / a[0]],
+        }
     }
 }
 
@@ -58,7 +68,9 @@ pub struct WkState<T> {
 impl<T: Real> WkState<T> {
     /// At rest.
     pub fn new() -> Self {
-        Self { z: [[T::splat(0.0); 2]; 4] }
+        Self {
+            z: [[T::splat(0.0); 2]; 4],
+        }
     }
 }
 
@@ -81,8 +93,14 @@ const WK_Q6: f64 = 0.91;
 const BUTTERWORTH_Q: f64 = std::f64::consts::FRAC_1_SQRT_2;
 
 fn wk_analog_sections() -> [([f64; 3], [f64; 3], f64); 4] {
-    let (w1, w2, w3, w4, w5, w6) =
-        (TWO_PI * WK_F1, TWO_PI * WK_F2, TWO_PI * WK_F3, TWO_PI * WK_F4, TWO_PI * WK_F5, TWO_PI * WK_F6);
+    let (w1, w2, w3, w4, w5, w6) = (
+        TWO_PI * WK_F1,
+        TWO_PI * WK_F2,
+        TWO_PI * WK_F3,
+        TWO_PI * WK_F4,
+        TWO_PI * WK_F5,
+        TWO_PI * WK_F6,
+    );
     let gain = (w5 / w6) * (w5 / w6);
     [
         // High-pass s^2 / (s^2 + w1/Q s + w1^2).
@@ -90,7 +108,11 @@ fn wk_analog_sections() -> [([f64; 3], [f64; 3], f64); 4] {
         // Low-pass w2^2 / (s^2 + w2/Q s + w2^2).
         ([w2 * w2, 0.0, 0.0], [w2 * w2, w2 / BUTTERWORTH_Q, 1.0], w2),
         // Transition (1 + s/w3) / (1 + s/(Q4 w4) + s^2/w4^2).
-        ([1.0, 1.0 / w3, 0.0], [1.0, 1.0 / (WK_Q4 * w4), 1.0 / (w4 * w4)], w4),
+        (
+            [1.0, 1.0 / w3, 0.0],
+            [1.0, 1.0 / (WK_Q4 * w4), 1.0 / (w4 * w4)],
+            w4,
+        ),
         // Upward step (w5/w6)^2 (1 + s/(Q5 w5) + s^2/w5^2) / (1 + s/(Q6 w6) + s^2/w6^2).
         (
             [gain, gain / (WK_Q5 * w5), gain / (w5 * w5)],
@@ -105,7 +127,9 @@ pub fn wk_magnitude(f: f64) -> f64 {
     let s = realfft::num_complex::Complex::new(0.0, TWO_PI * f);
     wk_analog_sections()
         .iter()
-        .map(|(n, d, _)| ((n[0] + n[1] * s + n[2] * s * s) / (d[0] + d[1] * s + d[2] * s * s)).norm())
+        .map(|(n, d, _)| {
+            ((n[0] + n[1] * s + n[2] * s * s) / (d[0] + d[1] * s + d[2] * s * s)).norm()
+        })
         .product()
 }
 
@@ -238,11 +262,13 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
             self.peak_wheel_acc[w] = self.peak_wheel_acc[w].max(wa.abs());
             let ratio = out.tire_force[w] * k.inv_static_load[w];
             self.sum_tire_ratio_sq[w] += ratio * ratio;
-            self.liftoff_samples[w] += T::select(out.tire_force[w].le(T::splat(-k.static_load[w])), one, zero);
+            self.liftoff_samples[w] +=
+                T::select(out.tire_force[w].le(T::splat(-k.static_load[w])), one, zero);
             let stroke = out.kinematics.stroke[w];
             self.sum_stroke_sq[w] += stroke * stroke;
             self.peak_stroke[w] = self.peak_stroke[w].max(stroke.abs());
-            self.overtravel_samples[w] += T::select(stroke.abs().gt(T::splat(k.travel_limit)), one, zero);
+            self.overtravel_samples[w] +=
+                T::select(stroke.abs().gt(T::splat(k.travel_limit)), one, zero);
             power += out.damper_force[w] * out.kinematics.stroke_velocity[w];
         }
         self.dissipated_energy += power * k.dt;
@@ -284,8 +310,18 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
             ($($field:ident),*) => { $( self.$field.set_lane(lane, fresh.$field.lane(lane)); )* };
         }
         copy_lane!(
-            samples, has_previous, previous_heave_acc, sum_heave_acc_sq, peak_heave_acc, sum_pitch_acc_sq,
-            peak_pitch_acc, sum_weighted_heave_sq, sum_jerk_sq, peak_heave, peak_pitch, dissipated_energy
+            samples,
+            has_previous,
+            previous_heave_acc,
+            sum_heave_acc_sq,
+            peak_heave_acc,
+            sum_pitch_acc_sq,
+            peak_pitch_acc,
+            sum_weighted_heave_sq,
+            sum_jerk_sq,
+            peak_heave,
+            peak_pitch,
+            dissipated_energy
         );
         for w in 0..W {
             for field in [
@@ -388,10 +424,19 @@ impl<const W: usize> Metrics<W> {
             ]);
             if W == 2 {
                 out.extend([
-                    (format!("tyre_load_ratio_rms{suffix}"), self.tyre_load_ratio_rms_per_wheel[w]),
+                    (
+                        format!("tyre_load_ratio_rms{suffix}"),
+                        self.tyre_load_ratio_rms_per_wheel[w],
+                    ),
                     (format!("stroke_peak{suffix}"), self.stroke_peak[w]),
-                    (format!("liftoff_fraction{suffix}"), self.liftoff_fraction[w]),
-                    (format!("overtravel_fraction{suffix}"), self.overtravel_fraction[w]),
+                    (
+                        format!("liftoff_fraction{suffix}"),
+                        self.liftoff_fraction[w],
+                    ),
+                    (
+                        format!("overtravel_fraction{suffix}"),
+                        self.overtravel_fraction[w],
+                    ),
                 ]);
             }
         }
@@ -421,7 +466,12 @@ pub fn settling_time(signal: &[f64], dt: f64, fraction: f64) -> f64 {
 /// accelerations, sampled every `dt` s, zero-padded to a power of two. Returns the frequencies
 /// (Hz) from the first non-zero bin up to `f_max` and the ratio there (0 where the unsprung
 /// spectrum vanishes).
-pub fn transmissibility(sprung: &[f64], unsprung: &[f64], dt: f64, f_max: f64) -> (Vec<f64>, Vec<f64>) {
+pub fn transmissibility(
+    sprung: &[f64],
+    unsprung: &[f64],
+    dt: f64,
+    f_max: f64,
+) -> (Vec<f64>, Vec<f64>) {
     let n = sprung.len().min(unsprung.len());
     if n < 2 {
         return (Vec::new(), Vec::new());
@@ -432,7 +482,8 @@ pub fn transmissibility(sprung: &[f64], unsprung: &[f64], dt: f64, f_max: f64) -
         let mut buf = vec![0.0; size];
         buf[..n].copy_from_slice(&x[..n]);
         let mut out = fft.make_output_vec();
-        fft.process(&mut buf, &mut out).expect("buffer sizes match the plan");
+        fft.process(&mut buf, &mut out)
+            .expect("buffer sizes match the plan");
         out
     };
     let s = spectrum(sprung);
@@ -447,7 +498,11 @@ pub fn transmissibility(sprung: &[f64], unsprung: &[f64], dt: f64, f_max: f64) -
         }
         let denominator = u[i].norm();
         freqs.push(f);
-        ratio.push(if denominator > 0.0 { s[i].norm() / denominator } else { 0.0 });
+        ratio.push(if denominator > 0.0 {
+            s[i].norm() / denominator
+        } else {
+            0.0
+        });
     }
     (freqs, ratio)
 }
@@ -459,11 +514,20 @@ mod tests {
     #[test]
     fn wk_matches_iso_2631_tabulated_weights() {
         // ISO 2631-1:1997 Table 3, Wk (factor).
-        for (f, table) in
-            [(0.5, 0.418), (1.0, 0.482), (2.0, 0.531), (4.0, 0.967), (8.0, 1.036), (16.0, 0.768), (31.5, 0.405)]
-        {
+        for (f, table) in [
+            (0.5, 0.418),
+            (1.0, 0.482),
+            (2.0, 0.531),
+            (4.0, 0.967),
+            (8.0, 1.036),
+            (16.0, 0.768),
+            (31.5, 0.405),
+        ] {
             let w = wk_magnitude(f);
-            assert!((w - table).abs() / table < 0.02, "Wk({f} Hz) = {w}, table {table}");
+            assert!(
+                (w - table).abs() / table < 0.02,
+                "Wk({f} Hz) = {w}, table {table}"
+            );
         }
     }
 
@@ -487,14 +551,19 @@ mod tests {
             }
             let gain = 2.0 * (a * a + b * b).sqrt() / count;
             let expected = wk_magnitude(f);
-            assert!((gain - expected).abs() / expected < 0.01, "{f} Hz: {gain} vs {expected}");
+            assert!(
+                (gain - expected).abs() / expected < 0.01,
+                "{f} Hz: {gain} vs {expected}"
+            );
         }
     }
 
     #[test]
     fn settling_time_definition() {
         let dt = 0.01;
-        let signal: Vec<f64> = (0..1000).map(|k| (-(k as f64) * dt).exp() * (10.0 * k as f64 * dt).cos()).collect();
+        let signal: Vec<f64> = (0..1000)
+            .map(|k| (-(k as f64) * dt).exp() * (10.0 * k as f64 * dt).cos())
+            .collect();
         let ts = settling_time(&signal, dt, 0.05);
         // exp(-t) falls below 5 % at t = 3.0; the cosine's last excursion is a little before.
         assert!(ts > 2.5 && ts <= 3.01, "{ts}");
@@ -505,7 +574,9 @@ mod tests {
     #[test]
     fn transmissibility_of_a_scaled_signal_is_the_scale() {
         let dt = 1e-3;
-        let u: Vec<f64> = (0..2048).map(|k| ((k as f64) * 0.01).sin() + (k as f64 * 0.37).cos()).collect();
+        let u: Vec<f64> = (0..2048)
+            .map(|k| ((k as f64) * 0.01).sin() + (k as f64 * 0.37).cos())
+            .collect();
         let s: Vec<f64> = u.iter().map(|x| 0.25 * x).collect();
         let (f, t) = transmissibility(&s, &u, dt, 100.0);
         assert!(!f.is_empty() && f.last().unwrap() <= &100.0);

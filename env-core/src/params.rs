@@ -22,7 +22,10 @@ impl ModelKind {
         match name {
             "quarter" => Ok(Self::Quarter),
             "half" => Ok(Self::Half),
-            other => Err(Error::invalid("model", format!("must be \"quarter\" or \"half\", got {other:?}"))),
+            other => Err(Error::invalid(
+                "model",
+                format!("must be \"quarter\" or \"half\", got {other:?}"),
+            )),
         }
     }
     /// Number of wheels (= controllable dampers).
@@ -93,8 +96,15 @@ pub struct VehicleParams {
     pub axles: [AxleParams; 2],
 }
 
-const AXLE_FIELDS: [&str; 7] =
-    ["unsprung_mass", "spring_stiffness", "tire_stiffness", "c_min", "c_max", "c_sky", "c_gnd"];
+const AXLE_FIELDS: [&str; 7] = [
+    "unsprung_mass",
+    "spring_stiffness",
+    "tire_stiffness",
+    "c_min",
+    "c_max",
+    "c_sky",
+    "c_gnd",
+];
 
 impl AxleParams {
     fn field_mut(&mut self, field: &str) -> Option<&mut f64> {
@@ -179,14 +189,21 @@ impl VehicleParams {
             other => {
                 return Err(Error::invalid(
                     "preset",
-                    format!("unknown preset {other:?}; known presets: {:?}", Self::PRESETS),
+                    format!(
+                        "unknown preset {other:?}; known presets: {:?}",
+                        Self::PRESETS
+                    ),
                 ));
             }
         };
         if params.model != model {
             return Err(Error::invalid(
                 "preset",
-                format!("preset {name:?} is a {} car preset, but the model is the {} car", params.model.name(), model.name()),
+                format!(
+                    "preset {name:?} is a {} car preset, but the model is the {} car",
+                    params.model.name(),
+                    model.name()
+                ),
             ));
         }
         Ok(params)
@@ -211,7 +228,9 @@ impl VehicleParams {
         match self.model {
             ModelKind::Quarter => names.extend(AXLE_FIELDS.iter().map(|f| f.to_string())),
             ModelKind::Half => {
-                names.extend(["pitch_inertia", "cg_to_front_axle", "cg_to_rear_axle"].map(String::from));
+                names.extend(
+                    ["pitch_inertia", "cg_to_front_axle", "cg_to_rear_axle"].map(String::from),
+                );
                 for suffix in ["front", "rear"] {
                     names.extend(AXLE_FIELDS.iter().map(|f| format!("{f}_{suffix}")));
                 }
@@ -235,7 +254,10 @@ impl VehicleParams {
                         }
                     }
                 }
-                if matches!(name, "pitch_inertia" | "cg_to_front_axle" | "cg_to_rear_axle") {
+                if matches!(
+                    name,
+                    "pitch_inertia" | "cg_to_front_axle" | "cg_to_rear_axle"
+                ) {
                     return Some((None, name.to_string()));
                 }
             }
@@ -284,7 +306,11 @@ impl VehicleParams {
     fn unknown(&self, name: &str) -> Error {
         Error::invalid(
             format!("params[{name:?}]"),
-            format!("unknown parameter for the {} car; known: {}", self.model.name(), self.names().join(", ")),
+            format!(
+                "unknown parameter for the {} car; known: {}",
+                self.model.name(),
+                self.names().join(", ")
+            ),
         )
     }
 
@@ -304,14 +330,20 @@ impl VehicleParams {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(Error::invalid(format!("params[{name:?}]"), format!("must be a finite number > 0, got {v}")))
+                Err(Error::invalid(
+                    format!("params[{name:?}]"),
+                    format!("must be a finite number > 0, got {v}"),
+                ))
             }
         };
         let non_negative = |name: &str, v: f64| -> Result<()> {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
             } else {
-                Err(Error::invalid(format!("params[{name:?}]"), format!("must be a finite number >= 0, got {v}")))
+                Err(Error::invalid(
+                    format!("params[{name:?}]"),
+                    format!("must be a finite number >= 0, got {v}"),
+                ))
             }
         };
         positive("sprung_mass", self.sprung_mass)?;
@@ -335,7 +367,10 @@ impl VehicleParams {
             if axle.c_min > axle.c_max {
                 return Err(Error::invalid(
                     format!("params[\"c_min{suffix}\"]"),
-                    format!("must be <= c_max{suffix} ({}), got {}", axle.c_max, axle.c_min),
+                    format!(
+                        "must be <= c_max{suffix} ({}), got {}",
+                        axle.c_max, axle.c_min
+                    ),
                 ));
             }
         }
@@ -354,7 +389,8 @@ impl VehicleParams {
                 let body = self.sprung_mass * GRAVITY;
                 [
                     body * self.cg_to_rear_axle / wheelbase + self.axles[0].unsprung_mass * GRAVITY,
-                    body * self.cg_to_front_axle / wheelbase + self.axles[1].unsprung_mass * GRAVITY,
+                    body * self.cg_to_front_axle / wheelbase
+                        + self.axles[1].unsprung_mass * GRAVITY,
                 ]
             }
         }
@@ -379,7 +415,10 @@ mod tests {
 
     #[test]
     fn every_name_roundtrips() {
-        for p in [VehicleParams::thesis_quarter(), VehicleParams::thesis_half()] {
+        for p in [
+            VehicleParams::thesis_quarter(),
+            VehicleParams::thesis_half(),
+        ] {
             for name in p.names() {
                 let mut q = p.clone();
                 let v = q.get(&name).unwrap();
@@ -395,9 +434,13 @@ mod tests {
             .with_overrides(&[("c_min_front".into(), 5000.0)])
             .unwrap_err();
         assert!(err.name.contains("c_min_front"), "{err}");
-        let err = VehicleParams::thesis_quarter().with_overrides(&[("sprung_mass".into(), -1.0)]).unwrap_err();
+        let err = VehicleParams::thesis_quarter()
+            .with_overrides(&[("sprung_mass".into(), -1.0)])
+            .unwrap_err();
         assert!(err.name.contains("sprung_mass"));
-        let err = VehicleParams::thesis_quarter().with_overrides(&[("pitch_inertia".into(), 1.0)]).unwrap_err();
+        let err = VehicleParams::thesis_quarter()
+            .with_overrides(&[("pitch_inertia".into(), 1.0)])
+            .unwrap_err();
         assert!(err.message.contains("unknown"));
         assert!(VehicleParams::preset("thesis_half", ModelKind::Quarter).is_err());
     }

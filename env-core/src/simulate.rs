@@ -91,14 +91,20 @@ pub fn simulate(config: &SimulationConfig) -> Result<SimulationResult> {
     }
 }
 
-fn run<const W: usize, const S: usize>(config: &SimulationConfig, car: Vehicle<W, S>) -> Result<SimulationResult> {
+fn run<const W: usize, const S: usize>(
+    config: &SimulationConfig,
+    car: Vehicle<W, S>,
+) -> Result<SimulationResult> {
     require_positive("speed_kmh", config.speed)?;
     require_positive("duration", config.duration)?;
     car.check_step("dt", config.dt)?;
     let dt = config.dt;
     let steps = (config.duration / dt).round();
     if steps < 1.0 || steps > 5e7 {
-        return Err(Error::invalid("duration", format!("must hold between 1 and 5e7 steps of dt, got {steps}")));
+        return Err(Error::invalid(
+            "duration",
+            format!("must hold between 1 and 5e7 steps of dt, got {steps}"),
+        ));
     }
     let steps = steps as usize;
     let constants = DamperConstants::of_vehicle(&config.params);
@@ -126,8 +132,17 @@ fn run<const W: usize, const S: usize>(config: &SimulationConfig, car: Vehicle<W
     };
     let mut accumulator = Accumulator::<f64, W>::new();
     let samples = steps + 1;
-    let mut r = SimulationResult { n_wheels: W, ..Default::default() };
-    for series in [&mut r.t, &mut r.heave, &mut r.heave_acc, &mut r.pitch, &mut r.pitch_acc] {
+    let mut r = SimulationResult {
+        n_wheels: W,
+        ..Default::default()
+    };
+    for series in [
+        &mut r.t,
+        &mut r.heave,
+        &mut r.heave_acc,
+        &mut r.pitch,
+        &mut r.pitch_acc,
+    ] {
         series.reserve_exact(samples);
     }
     for series in [
@@ -156,7 +171,12 @@ fn run<const W: usize, const S: usize>(config: &SimulationConfig, car: Vehicle<W
             wheel_velocity: kin.wheel_velocity[w],
             body_acceleration: body_acc_sensor[w],
         });
-        let command = damper.clip(&config.controller.damping(&constants, &signals, &state, &road_at(t)));
+        let command = damper.clip(&config.controller.damping(
+            &constants,
+            &signals,
+            &state,
+            &road_at(t),
+        ));
         if k == 0 {
             // The damper starts settled on the first command.
             coefficient = command;
@@ -164,7 +184,12 @@ fn run<const W: usize, const S: usize>(config: &SimulationConfig, car: Vehicle<W
         let held = damper.respond(&mut coefficient, &command);
         let road0 = road_at(t);
         let (k1, out) = car.eval(&state, &held, &road0);
-        accumulator.push(&metric_constants, &out, state[0], if W == 2 { state[2] } else { 0.0 });
+        accumulator.push(
+            &metric_constants,
+            &out,
+            state[0],
+            if W == 2 { state[2] } else { 0.0 },
+        );
 
         r.t.push(t);
         r.heave.push(state[0]);
@@ -191,21 +216,34 @@ fn run<const W: usize, const S: usize>(config: &SimulationConfig, car: Vehicle<W
                 car.derivative(s, &held, &road_at(tt))
             });
             if !state.iter().all(|x| x.is_finite()) {
-                return Err(Error::invalid("dt", format!("the state became non-finite at t = {t} s; use a smaller step")));
+                return Err(Error::invalid(
+                    "dt",
+                    format!("the state became non-finite at t = {t} s; use a smaller step"),
+                ));
             }
         }
     }
 
     let mut metrics = accumulator.summary(0, &metric_constants).to_pairs();
-    metrics.push(("heave_settling_time".into(), settling_time(&r.heave, dt, SETTLING_FRACTION)));
-    metrics.push(("heave_acc_settling_time".into(), settling_time(&r.heave_acc, dt, SETTLING_FRACTION)));
+    metrics.push((
+        "heave_settling_time".into(),
+        settling_time(&r.heave, dt, SETTLING_FRACTION),
+    ));
+    metrics.push((
+        "heave_acc_settling_time".into(),
+        settling_time(&r.heave_acc, dt, SETTLING_FRACTION),
+    ));
     let suffixes: &[&str] = if W == 2 { &["_front", "_rear"] } else { &[""] };
     for w in 0..W {
         let body: Vec<f64> = r.body_acc.iter().skip(w).step_by(W).copied().collect();
         let wheel: Vec<f64> = r.wheel_acc.iter().skip(w).step_by(W).copied().collect();
         let (freq, ratio) = transmissibility(&body, &wheel, dt, TRANSMISSIBILITY_F_MAX);
         let (lo, hi) = TRANSMISSIBILITY_PEAK_BAND;
-        let peak = freq.iter().zip(&ratio).filter(|(f, _)| **f >= lo && **f <= hi).fold(0.0f64, |m, (_, v)| m.max(*v));
+        let peak = freq
+            .iter()
+            .zip(&ratio)
+            .filter(|(f, _)| **f >= lo && **f <= hi)
+            .fold(0.0f64, |m, (_, v)| m.max(*v));
         metrics.push((format!("transmissibility_peak{}", suffixes[w]), peak));
         if w == 0 {
             r.transmissibility_freq = freq;
@@ -240,12 +278,20 @@ mod tests {
     }
 
     fn metric(r: &SimulationResult, name: &str) -> f64 {
-        r.metrics.iter().find(|(n, _)| n == name).unwrap_or_else(|| panic!("no metric {name}")).1
+        r.metrics
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("no metric {name}"))
+            .1
     }
 
     #[test]
     fn dampers_never_inject_energy_for_any_law() {
-        let iso = RoadSpec::Iso8608 { psd: Iso8608::class("D").unwrap(), dx: 0.05, length: 100.0 };
+        let iso = RoadSpec::Iso8608 {
+            psd: Iso8608::class("D").unwrap(),
+            dx: 0.05,
+            length: 100.0,
+        };
         for model in [ModelKind::Quarter, ModelKind::Half] {
             for road in [RoadSpec::Bump(Bump::default()), iso] {
                 for law in Law::NAMES {

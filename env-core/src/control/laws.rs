@@ -104,28 +104,48 @@ impl Law {
 
     /// The documentation of the law called `name`.
     pub fn info(name: &str) -> Result<LawInfo> {
-        let (equations, summary, parameters, signals): (&str, &str, Vec<(&'static str, f64)>, &str) = match name {
+        let (equations, summary, parameters, signals): (
+            &str,
+            &str,
+            Vec<(&'static str, f64)>,
+            &str,
+        ) = match name {
             "passive" => (
                 "thesis eqs 2.8-2.11 (passive model); damping c_passive",
                 "Constant damping; the thesis does not state it, we use each axle's c_sky (1290 / 1620 N*s/m) unless c_passive is given.",
                 vec![],
                 "none",
             ),
-            "skyhook_on_off" => ("eq 4.9; half car 4.14-4.15", "c_max if V_abs * V_rel >= 0, else c_min.", vec![], "body velocity, stroke velocity"),
+            "skyhook_on_off" => (
+                "eq 4.9; half car 4.14-4.15",
+                "c_max if V_abs * V_rel >= 0, else c_min.",
+                vec![],
+                "body velocity, stroke velocity",
+            ),
             "skyhook_continuous" => (
                 "eq 4.7; half car 4.20-4.21",
                 "clip(c_sky * V_abs / V_rel) if V_abs * V_rel >= 0, else c_min (c_min when |V_rel| < 1e-6 m/s).",
                 vec![],
                 "body velocity, stroke velocity",
             ),
-            "groundhook_on_off" => ("eq 4.48; half car 4.49-4.50", "c_max if -x2_dot * V_rel >= 0, else c_min.", vec![], "wheel velocity, stroke velocity"),
+            "groundhook_on_off" => (
+                "eq 4.48; half car 4.49-4.50",
+                "c_max if -x2_dot * V_rel >= 0, else c_min.",
+                vec![],
+                "wheel velocity, stroke velocity",
+            ),
             "groundhook_continuous" => (
                 "eq 4.46; half car 4.55-4.56 (sign-corrected)",
                 "clip(-c_gnd * x2_dot / V_rel) if -x2_dot * V_rel >= 0, else c_min. The printed ratio c_gnd*x2_dot/V_rel is <= 0 wherever its condition holds, which always gives c_min; the minus sign makes the damper imitate a groundhook force on the wheel. printed_sign=1 restores the printed form.",
                 vec![("printed_sign", 0.0)],
                 "wheel velocity, stroke velocity",
             ),
-            "balance_on_off" => ("eq 4.28; half car 4.34-4.35", "c_max if D_rel * V_rel <= 0, else c_min.", vec![], "stroke, stroke velocity"),
+            "balance_on_off" => (
+                "eq 4.28; half car 4.34-4.35",
+                "c_max if D_rel * V_rel <= 0, else c_min.",
+                vec![],
+                "stroke, stroke velocity",
+            ),
             "balance_continuous" => (
                 "eq 4.31; half car 4.38-4.39",
                 "clip(-k_s * D_rel / V_rel) if D_rel * V_rel <= 0, else c_min (c_min when |V_rel| < 1e-6 m/s).",
@@ -170,27 +190,47 @@ impl Law {
             ),
             _ => return Err(unknown_law(name)),
         };
-        let name = Self::NAMES.iter().find(|n| **n == name).copied().unwrap_or("passive");
-        Ok(LawInfo { name, equations, summary, parameters, signals })
+        let name = Self::NAMES
+            .iter()
+            .find(|n| **n == name)
+            .copied()
+            .unwrap_or("passive");
+        Ok(LawInfo {
+            name,
+            equations,
+            summary,
+            parameters,
+            signals,
+        })
     }
 
     /// Build the law called `name` with parameter overrides (unknown parameters are rejected).
     pub fn from_name(name: &str, overrides: &[(String, f64)]) -> Result<Self> {
         let info = Self::info(name)?;
-        let allowed: Vec<&str> =
-            if name == "passive" { vec!["c_passive"] } else { info.parameters.iter().map(|p| p.0).collect() };
+        let allowed: Vec<&str> = if name == "passive" {
+            vec!["c_passive"]
+        } else {
+            info.parameters.iter().map(|p| p.0).collect()
+        };
         for (key, value) in overrides {
             if !allowed.contains(&key.as_str()) {
                 return Err(Error::invalid(
                     format!("controller_params[{key:?}]"),
                     format!(
                         "law {name:?} has {}",
-                        if allowed.is_empty() { "no parameters".to_string() } else { format!("parameters {allowed:?}") }
+                        if allowed.is_empty() {
+                            "no parameters".to_string()
+                        } else {
+                            format!("parameters {allowed:?}")
+                        }
                     ),
                 ));
             }
             if !value.is_finite() {
-                return Err(Error::invalid(format!("controller_params[{key:?}]"), format!("must be finite, got {value}")));
+                return Err(Error::invalid(
+                    format!("controller_params[{key:?}]"),
+                    format!("must be finite, got {value}"),
+                ));
             }
         }
         let get = |key: &str| -> f64 {
@@ -207,15 +247,25 @@ impl Law {
             if (0.0..=1.0).contains(&v) {
                 Ok(v)
             } else {
-                Err(Error::invalid(format!("controller_params[{key:?}]"), format!("must be in [0, 1], got {v}")))
+                Err(Error::invalid(
+                    format!("controller_params[{key:?}]"),
+                    format!("must be in [0, 1], got {v}"),
+                ))
             }
         };
         let law = match name {
             "passive" => {
-                let c_passive = overrides.iter().rev().find(|(k, _)| k == "c_passive").map(|(_, v)| *v);
+                let c_passive = overrides
+                    .iter()
+                    .rev()
+                    .find(|(k, _)| k == "c_passive")
+                    .map(|(_, v)| *v);
                 if let Some(c) = c_passive {
                     if c < 0.0 {
-                        return Err(Error::invalid("controller_params[\"c_passive\"]", format!("must be >= 0, got {c}")));
+                        return Err(Error::invalid(
+                            "controller_params[\"c_passive\"]",
+                            format!("must be >= 0, got {c}"),
+                        ));
                     }
                 }
                 Self::Passive { c_passive }
@@ -226,21 +276,38 @@ impl Law {
             "groundhook_continuous" => {
                 let flag = get("printed_sign");
                 if flag != 0.0 && flag != 1.0 {
-                    return Err(Error::invalid("controller_params[\"printed_sign\"]", format!("must be 0 or 1, got {flag}")));
+                    return Err(Error::invalid(
+                        "controller_params[\"printed_sign\"]",
+                        format!("must be 0 or 1, got {flag}"),
+                    ));
                 }
-                Self::GroundhookContinuous { printed_sign: flag == 1.0 }
+                Self::GroundhookContinuous {
+                    printed_sign: flag == 1.0,
+                }
             }
             "balance_on_off" => Self::BalanceOnOff,
             "balance_continuous" => Self::BalanceContinuous,
-            "hybrid_sh_gh" => Self::HybridShGh { alpha: weight("alpha")? },
-            "hybrid_sh_b" => Self::HybridShB { beta: weight("beta")? },
-            "hybrid_gh_b" => Self::HybridGhB { gamma: weight("gamma")? },
-            "hybrid_sh_gh_b" => Self::HybridShGhB { delta: weight("delta")?, mu: weight("mu")? },
+            "hybrid_sh_gh" => Self::HybridShGh {
+                alpha: weight("alpha")?,
+            },
+            "hybrid_sh_b" => Self::HybridShB {
+                beta: weight("beta")?,
+            },
+            "hybrid_gh_b" => Self::HybridGhB {
+                gamma: weight("gamma")?,
+            },
+            "hybrid_sh_gh_b" => Self::HybridShGhB {
+                delta: weight("delta")?,
+                mu: weight("mu")?,
+            },
             "add" => Self::Add,
             "mixed_sh_add" => {
                 let alpha = get("alpha");
                 if !(alpha >= 0.0) {
-                    return Err(Error::invalid("controller_params[\"alpha\"]", format!("must be >= 0 (s), got {alpha}")));
+                    return Err(Error::invalid(
+                        "controller_params[\"alpha\"]",
+                        format!("must be >= 0 (s), got {alpha}"),
+                    ));
                 }
                 Self::MixedShAdd { alpha }
             }
@@ -277,11 +344,22 @@ impl Law {
         let clip = |c: T| c.clamp_to(c_min, c_max);
         // On-off forms.
         let skyhook = || T::select((s.body_velocity * s.stroke_velocity).ge(zero), c_max, c_min); // eq 4.9
-        let groundhook = || T::select((-s.wheel_velocity * s.stroke_velocity).ge(zero), c_max, c_min); // eq 4.48
+        let groundhook = || {
+            T::select(
+                (-s.wheel_velocity * s.stroke_velocity).ge(zero),
+                c_max,
+                c_min,
+            )
+        }; // eq 4.48
         let balance = || T::select((s.stroke * s.stroke_velocity).le(zero), c_max, c_min); // eq 4.28
         // A continuous law: clip(numerator / V_rel) where `condition` holds and V_rel is not ~0.
         let continuous = |condition: T::Mask, numerator: T| {
-            let usable = T::and(condition, s.stroke_velocity.abs().gt(T::splat(STROKE_VELOCITY_EPSILON)));
+            let usable = T::and(
+                condition,
+                s.stroke_velocity
+                    .abs()
+                    .gt(T::splat(STROKE_VELOCITY_EPSILON)),
+            );
             let denominator = T::select(usable, s.stroke_velocity, T::splat(1.0));
             T::select(usable, clip(numerator / denominator), c_min)
         };
@@ -289,22 +367,27 @@ impl Law {
             Self::Passive { c_passive } => clip(T::splat(c_passive.unwrap_or(k.c_sky))),
             Self::SkyhookOnOff => skyhook(),
             // eq 4.7: max[c_min, min(c_sky V_abs / V_rel, c_max)] if V_abs V_rel >= 0.
-            Self::SkyhookContinuous => {
-                continuous((s.body_velocity * s.stroke_velocity).ge(zero), s.body_velocity * k.c_sky)
-            }
+            Self::SkyhookContinuous => continuous(
+                (s.body_velocity * s.stroke_velocity).ge(zero),
+                s.body_velocity * k.c_sky,
+            ),
             Self::GroundhookOnOff => groundhook(),
             // eq 4.46 with the sign that makes F_d = -c_gnd x2_dot (the groundhook force on the
             // wheel); as printed (+c_gnd x2_dot / V_rel) the ratio is never positive where the
             // condition holds.
             Self::GroundhookContinuous { printed_sign } => {
                 let sign = if printed_sign { 1.0 } else { -1.0 };
-                continuous((-s.wheel_velocity * s.stroke_velocity).ge(zero), s.wheel_velocity * (sign * k.c_gnd))
+                continuous(
+                    (-s.wheel_velocity * s.stroke_velocity).ge(zero),
+                    s.wheel_velocity * (sign * k.c_gnd),
+                )
             }
             Self::BalanceOnOff => balance(),
             // eq 4.31: max[c_min, min(-k_s D_rel / V_rel, c_max)] if D_rel V_rel <= 0.
-            Self::BalanceContinuous => {
-                continuous((s.stroke * s.stroke_velocity).le(zero), -s.stroke * k.spring_stiffness)
-            }
+            Self::BalanceContinuous => continuous(
+                (s.stroke * s.stroke_velocity).le(zero),
+                -s.stroke * k.spring_stiffness,
+            ),
             // eqs 4.57-4.60: F = sum(weight * c_onoff * V_rel), i.e. the weighted coefficients.
             Self::HybridShGh { alpha } => clip(skyhook() * alpha + groundhook() * (1.0 - alpha)),
             Self::HybridShB { beta } => clip(skyhook() * beta + balance() * (1.0 - beta)),
@@ -312,7 +395,11 @@ impl Law {
             Self::HybridShGhB { delta, mu } => {
                 clip(skyhook() * delta - groundhook() * mu + balance() * (1.0 - delta - mu))
             }
-            Self::Add => T::select((s.body_acceleration * s.stroke_velocity).gt(zero), c_max, c_min),
+            Self::Add => T::select(
+                (s.body_acceleration * s.stroke_velocity).gt(zero),
+                c_max,
+                c_min,
+            ),
             Self::MixedShAdd { alpha } => {
                 let v = s.body_velocity;
                 let a = s.body_acceleration;
@@ -331,7 +418,10 @@ impl Law {
 fn unknown_law(name: &str) -> Error {
     Error::invalid(
         "controller",
-        format!("unknown control law {name:?}; known: {}, clipped_lqr", Law::NAMES.join(", ")),
+        format!(
+            "unknown control law {name:?}; known: {}, clipped_lqr",
+            Law::NAMES.join(", ")
+        ),
     )
 }
 
@@ -341,25 +431,53 @@ mod tests {
     use crate::real::Lanes;
     use proptest::prelude::*;
 
-    const K: DamperConstants =
-        DamperConstants { c_min: 258.0, c_max: 2838.0, c_sky: 1290.0, c_gnd: 1290.0, spring_stiffness: 19960.0 };
+    const K: DamperConstants = DamperConstants {
+        c_min: 258.0,
+        c_max: 2838.0,
+        c_sky: 1290.0,
+        c_gnd: 1290.0,
+        spring_stiffness: 19960.0,
+    };
 
     fn all_laws() -> Vec<Law> {
-        let mut laws: Vec<Law> = Law::NAMES.iter().map(|n| Law::from_name(n, &[]).unwrap()).collect();
-        laws.push(Law::from_name("groundhook_continuous", &[("printed_sign".into(), 1.0)]).unwrap());
+        let mut laws: Vec<Law> = Law::NAMES
+            .iter()
+            .map(|n| Law::from_name(n, &[]).unwrap())
+            .collect();
+        laws.push(
+            Law::from_name("groundhook_continuous", &[("printed_sign".into(), 1.0)]).unwrap(),
+        );
         laws
     }
 
     fn sig(v: f64, vr: f64, d: f64, v2: f64, a: f64) -> DamperSignals<f64> {
-        DamperSignals { body_velocity: v, stroke_velocity: vr, stroke: d, wheel_velocity: v2, body_acceleration: a }
+        DamperSignals {
+            body_velocity: v,
+            stroke_velocity: vr,
+            stroke: d,
+            wheel_velocity: v2,
+            body_acceleration: a,
+        }
     }
 
     /// Plain scalar restatements of the definitions, written independently of `damping`.
     fn reference(law: &Law, s: &DamperSignals<f64>) -> f64 {
         let (lo, hi) = (K.c_min, K.c_max);
-        let sh = if s.body_velocity * s.stroke_velocity >= 0.0 { hi } else { lo };
-        let gh = if -s.wheel_velocity * s.stroke_velocity >= 0.0 { hi } else { lo };
-        let b = if s.stroke * s.stroke_velocity <= 0.0 { hi } else { lo };
+        let sh = if s.body_velocity * s.stroke_velocity >= 0.0 {
+            hi
+        } else {
+            lo
+        };
+        let gh = if -s.wheel_velocity * s.stroke_velocity >= 0.0 {
+            hi
+        } else {
+            lo
+        };
+        let b = if s.stroke * s.stroke_velocity <= 0.0 {
+            hi
+        } else {
+            lo
+        };
         let tiny = s.stroke_velocity.abs() <= STROKE_VELOCITY_EPSILON;
         let clip = |c: f64| c.max(lo).min(hi);
         match *law {
@@ -375,9 +493,14 @@ mod tests {
                 }
             }
             Law::GroundhookContinuous { printed_sign: true } => lo,
-            Law::GroundhookContinuous { printed_sign: false } => {
+            Law::GroundhookContinuous {
+                printed_sign: false,
+            } => {
                 if -s.wheel_velocity * s.stroke_velocity >= 0.0 && !tiny {
-                    clip(K.c_gnd * s.wheel_velocity / (s.wheel_velocity - (s.wheel_velocity + s.stroke_velocity)))
+                    clip(
+                        K.c_gnd * s.wheel_velocity
+                            / (s.wheel_velocity - (s.wheel_velocity + s.stroke_velocity)),
+                    )
                 } else {
                     lo
                 }
@@ -403,7 +526,9 @@ mod tests {
             Law::MixedShAdd { alpha } => {
                 let (v, a) = (s.body_velocity, s.body_acceleration);
                 let region = v * v - alpha * alpha * a * a;
-                if (region <= 0.0 && a * s.stroke_velocity > 0.0) || (region > 0.0 && v * s.stroke_velocity > 0.0) {
+                if (region <= 0.0 && a * s.stroke_velocity > 0.0)
+                    || (region > 0.0 && v * s.stroke_velocity > 0.0)
+                {
                     hi
                 } else {
                     lo
@@ -479,10 +604,15 @@ mod tests {
         // Continuous groundhook imitates -c_gnd x2_dot on the wheel: wheel moving up, body
         // still, stroke compressing at the wheel speed gives c = c_gnd.
         let g = sig(0.0, -0.5, 0.0, 0.5, 0.0);
-        let corrected = Law::GroundhookContinuous { printed_sign: false };
+        let corrected = Law::GroundhookContinuous {
+            printed_sign: false,
+        };
         assert!((corrected.damping(&K, &g) - K.c_gnd).abs() < 1e-9);
         // As printed, the law never leaves c_min.
-        assert_eq!(Law::GroundhookContinuous { printed_sign: true }.damping(&K, &g), K.c_min);
+        assert_eq!(
+            Law::GroundhookContinuous { printed_sign: true }.damping(&K, &g),
+            K.c_min
+        );
     }
 
     #[test]
@@ -496,14 +626,29 @@ mod tests {
 
     #[test]
     fn parameters_are_validated_by_name() {
-        assert_eq!(Law::from_name("hybrid_sh_gh", &[("alpha".into(), 1.5)]).unwrap_err().name, "controller_params[\"alpha\"]");
-        assert!(Law::from_name("skyhook_on_off", &[("alpha".into(), 0.5)]).unwrap_err().message.contains("no parameters"));
+        assert_eq!(
+            Law::from_name("hybrid_sh_gh", &[("alpha".into(), 1.5)])
+                .unwrap_err()
+                .name,
+            "controller_params[\"alpha\"]"
+        );
+        assert!(
+            Law::from_name("skyhook_on_off", &[("alpha".into(), 0.5)])
+                .unwrap_err()
+                .message
+                .contains("no parameters")
+        );
         assert_eq!(Law::from_name("nope", &[]).unwrap_err().name, "controller");
         assert_eq!(
             Law::from_name("hybrid_sh_gh", &[("alpha".into(), 0.3)]).unwrap(),
             Law::HybridShGh { alpha: 0.3 }
         );
-        assert_eq!(Law::from_name("passive", &[("c_passive".into(), 1000.0)]).unwrap(), Law::Passive { c_passive: Some(1000.0) });
+        assert_eq!(
+            Law::from_name("passive", &[("c_passive".into(), 1000.0)]).unwrap(),
+            Law::Passive {
+                c_passive: Some(1000.0)
+            }
+        );
         for name in Law::NAMES {
             assert_eq!(Law::from_name(name, &[]).unwrap().name(), name);
         }

@@ -25,7 +25,16 @@ pub const STATE: usize = 8;
 /// The half car.
 pub type HalfCar = Vehicle<WHEELS, STATE>;
 /// Names of the state entries, in order.
-pub const STATE_NAMES: [&str; STATE] = ["x1", "x1_dot", "theta", "theta_dot", "x2f", "x2f_dot", "x2r", "x2r_dot"];
+pub const STATE_NAMES: [&str; STATE] = [
+    "x1",
+    "x1_dot",
+    "theta",
+    "theta_dot",
+    "x2f",
+    "x2f_dot",
+    "x2r",
+    "x2r_dot",
+];
 
 #[cfg(test)]
 mod tests {
@@ -40,7 +49,8 @@ mod tests {
     fn analytic(p: &VehicleParams, c: [f64; 2], omega: f64, delay: f64) -> Vector4<Complex<f64>> {
         let j = Complex::new(0.0, 1.0);
         let lever = [-p.cg_to_front_axle, p.cg_to_rear_axle];
-        let g: [Complex<f64>; 2] = std::array::from_fn(|w| Complex::from(p.axles[w].spring_stiffness) + j * omega * c[w]);
+        let g: [Complex<f64>; 2] =
+            std::array::from_fn(|w| Complex::from(p.axles[w].spring_stiffness) + j * omega * c[w]);
         let w2 = omega * omega;
         let mut m = Matrix4::<Complex<f64>>::zeros();
         m[(0, 0)] = Complex::from(-w2 * p.sprung_mass);
@@ -55,7 +65,8 @@ mod tests {
             m[(1, 2 + w)] = -g[w] * l;
             m[(2 + w, 0)] = -g[w];
             m[(2 + w, 1)] = -g[w] * l;
-            m[(2 + w, 2 + w)] = Complex::from(-w2 * p.axles[w].unsprung_mass + p.axles[w].tire_stiffness) + g[w];
+            m[(2 + w, 2 + w)] =
+                Complex::from(-w2 * p.axles[w].unsprung_mass + p.axles[w].tire_stiffness) + g[w];
         }
         let rear_phase = (-j * omega * delay).exp();
         let b = Vector4::new(
@@ -79,14 +90,22 @@ mod tests {
             let amplitude = 0.01;
             let dt = 1e-3;
             let states = run_constant_damping(&car, c, dt, 25.0, |t| {
-                [amplitude * (omega * t).sin(), amplitude * (omega * (t - delay)).sin()]
+                [
+                    amplitude * (omega * t).sin(),
+                    amplitude * (omega * (t - delay)).sin(),
+                ]
             });
             let exact = analytic(&p, c, omega, delay);
-            for (index, state_index, what) in [(0, 0, "x1"), (1, 2, "theta"), (2, 4, "x2f"), (3, 6, "x2r")] {
+            for (index, state_index, what) in
+                [(0, 0, "x1"), (1, 2, "theta"), (2, 4, "x2f"), (3, 6, "x2r")]
+            {
                 let sim = fitted_amplitude(&states, state_index, dt, omega, 5.0) / amplitude;
                 let gain = exact[index].norm();
                 let rel = (sim - gain).abs() / gain;
-                assert!(rel < 0.005, "{freq} Hz {what}: sim gain {sim} vs analytic {gain}");
+                assert!(
+                    rel < 0.005,
+                    "{freq} Hz {what}: sim gain {sim} vs analytic {gain}"
+                );
             }
         }
     }
@@ -111,14 +130,20 @@ mod tests {
         let s = car.equilibrium_on(&road);
         let (ds, out) = car.eval(&s, &[1000.0, 1000.0], &road);
         assert!(ds.iter().all(|d| d.abs() < 1e-9), "{ds:?}");
-        assert!(s[2] < 0.0, "front raised means theta < 0 with the front mount at x1 - d_a*theta");
+        assert!(
+            s[2] < 0.0,
+            "front raised means theta < 0 with the front mount at x1 - d_a*theta"
+        );
         assert!(out.tire_force.iter().all(|f| f.abs() < 1e-9));
     }
 
     #[test]
     fn tyre_lift_off_floors_the_contact_force() {
         let p = VehicleParams::thesis_half();
-        let options = ModelOptions { tire_liftoff: true, ..ModelOptions::default() };
+        let options = ModelOptions {
+            tire_liftoff: true,
+            ..ModelOptions::default()
+        };
         let car = HalfCar::new(&p, options).unwrap();
         // Wheels 10 cm above a flat road: a linear tyre would pull them down hard.
         let s = [0.1, 0.0, 0.0, 0.0, 0.1, 0.0, 0.1, 0.0];

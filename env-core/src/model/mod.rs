@@ -33,29 +33,45 @@ pub struct ModelOptions {
 
 impl Default for ModelOptions {
     fn default() -> Self {
-        Self { tire_liftoff: true, travel_limit: 0.1, bump_stop_stiffness: 0.0 }
+        Self {
+            tire_liftoff: true,
+            travel_limit: 0.1,
+            bump_stop_stiffness: 0.0,
+        }
     }
 }
 
 impl ModelOptions {
     /// The thesis' linear model: no tyre lift-off, no bump stop.
     pub fn linear() -> Self {
-        Self { tire_liftoff: false, ..Self::default() }
+        Self {
+            tire_liftoff: false,
+            ..Self::default()
+        }
     }
 
     /// Check the options.
     pub fn validate(&self) -> Result<()> {
         if !(self.travel_limit > 0.0) {
-            return Err(Error::invalid("travel_limit", format!("must be > 0 (m), got {}", self.travel_limit)));
+            return Err(Error::invalid(
+                "travel_limit",
+                format!("must be > 0 (m), got {}", self.travel_limit),
+            ));
         }
         if !(self.bump_stop_stiffness.is_finite() && self.bump_stop_stiffness >= 0.0) {
             return Err(Error::invalid(
                 "bump_stop_stiffness",
-                format!("must be a finite number >= 0 (N/m), got {}", self.bump_stop_stiffness),
+                format!(
+                    "must be a finite number >= 0 (N/m), got {}",
+                    self.bump_stop_stiffness
+                ),
             ));
         }
         if self.bump_stop_stiffness > 0.0 && !self.travel_limit.is_finite() {
-            return Err(Error::invalid("travel_limit", "must be finite when a bump stop is enabled"));
+            return Err(Error::invalid(
+                "travel_limit",
+                "must be finite when a bump stop is enabled",
+            ));
         }
         Ok(())
     }
@@ -138,7 +154,10 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             _ => ModelKind::Half,
         };
         if params.model != expected || S != expected.state_len() {
-            return Err(Error::invalid("model", format!("parameters describe the {} car", params.model.name())));
+            return Err(Error::invalid(
+                "model",
+                format!("parameters describe the {} car", params.model.name()),
+            ));
         }
         params.validate()?;
         options.validate()?;
@@ -157,10 +176,18 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             static_load: std::array::from_fn(|w| loads[w]),
             inv_static_load: std::array::from_fn(|w| 1.0 / loads[w]),
             inv_sprung_mass: 1.0 / params.sprung_mass,
-            inv_pitch_inertia: if W == 2 { 1.0 / params.pitch_inertia } else { 0.0 },
+            inv_pitch_inertia: if W == 2 {
+                1.0 / params.pitch_inertia
+            } else {
+                0.0
+            },
             inv_unsprung_mass: std::array::from_fn(|w| 1.0 / params.axles[w].unsprung_mass),
             tire_force_floor: std::array::from_fn(|w| {
-                if options.tire_liftoff { -loads[w] } else { f64::NEG_INFINITY }
+                if options.tire_liftoff {
+                    -loads[w]
+                } else {
+                    f64::NEG_INFINITY
+                }
             }),
         })
     }
@@ -180,7 +207,10 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         for w in 0..W {
             let (mount, mount_velocity) = if Self::HAS_PITCH {
                 // Mount displacement and velocity x1 -/+ d*theta (eqs 4.10-4.11).
-                (heave + s[2] * self.lever[w], heave_velocity + s[3] * self.lever[w])
+                (
+                    heave + s[2] * self.lever[w],
+                    heave_velocity + s[3] * self.lever[w],
+                )
             } else {
                 (heave, heave_velocity)
             };
@@ -241,10 +271,17 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         // M_s x1_ddot = -sum of suspension forces (eqs 2.4, 2.17).
         out.heave_acc = heave_force * self.inv_sprung_mass;
         // I_yy theta_ddot = d_a*F_f - d_b*F_r (eq 2.18), i.e. -sum(lever * force).
-        out.pitch_acc = if Self::HAS_PITCH { pitch_moment * self.inv_pitch_inertia } else { zero };
+        out.pitch_acc = if Self::HAS_PITCH {
+            pitch_moment * self.inv_pitch_inertia
+        } else {
+            zero
+        };
         for w in 0..W {
-            out.body_acc[w] =
-                if Self::HAS_PITCH { out.heave_acc + out.pitch_acc * self.lever[w] } else { out.heave_acc };
+            out.body_acc[w] = if Self::HAS_PITCH {
+                out.heave_acc + out.pitch_acc * self.lever[w]
+            } else {
+                out.heave_acc
+            };
         }
 
         let mut ds = [zero; S];
@@ -319,11 +356,18 @@ pub fn corner_frequencies(params: &VehicleParams, wheel: usize) -> (f64, f64) {
     let body_mass = match params.model {
         ModelKind::Quarter => params.sprung_mass,
         ModelKind::Half => {
-            let share = if wheel == 0 { params.cg_to_rear_axle } else { params.cg_to_front_axle };
+            let share = if wheel == 0 {
+                params.cg_to_rear_axle
+            } else {
+                params.cg_to_front_axle
+            };
             params.sprung_mass * share / params.wheelbase()
         }
     };
-    ((axle.spring_stiffness / body_mass).sqrt(), ((axle.spring_stiffness + axle.tire_stiffness) / axle.unsprung_mass).sqrt())
+    (
+        (axle.spring_stiffness / body_mass).sqrt(),
+        ((axle.spring_stiffness + axle.tire_stiffness) / axle.unsprung_mass).sqrt(),
+    )
 }
 
 #[cfg(test)]
@@ -373,7 +417,13 @@ pub(crate) mod testing {
 
     /// Amplitude of the component at `omega` of state entry `index` over the last `window`
     /// seconds (a whole number of periods), by projection on sin and cos.
-    pub fn fitted_amplitude<const S: usize>(states: &[[f64; S]], index: usize, dt: f64, omega: f64, window: f64) -> f64 {
+    pub fn fitted_amplitude<const S: usize>(
+        states: &[[f64; S]],
+        index: usize,
+        dt: f64,
+        omega: f64,
+        window: f64,
+    ) -> f64 {
         let n = (window / dt).round() as usize;
         let start = states.len() - 1 - n;
         let (mut a, mut b) = (0.0, 0.0);
@@ -485,9 +535,9 @@ fn rk4_stable_step(re: f64, im: f64) -> f64 {
 
 #[cfg(test)]
 mod stiffness_tests {
+    use super::ModelOptions;
     use super::half_car::HalfCar;
     use super::quarter_car::QuarterCar;
-    use super::ModelOptions;
     use crate::params::VehicleParams;
 
     #[test]
@@ -501,9 +551,14 @@ mod stiffness_tests {
         assert_eq!(err.name, "physics_dt");
         assert!(err.message.contains("largest stable step"));
         // A stiff bump stop lowers the limit.
-        let stiff = ModelOptions { bump_stop_stiffness: 5e6, travel_limit: 0.08, ..ModelOptions::default() };
+        let stiff = ModelOptions {
+            bump_stop_stiffness: 5e6,
+            travel_limit: 0.08,
+            ..ModelOptions::default()
+        };
         let quarter = QuarterCar::new(&VehicleParams::thesis_quarter(), stiff).unwrap();
-        let soft = QuarterCar::new(&VehicleParams::thesis_quarter(), ModelOptions::default()).unwrap();
+        let soft =
+            QuarterCar::new(&VehicleParams::thesis_quarter(), ModelOptions::default()).unwrap();
         assert!(quarter.max_stable_dt() < 0.5 * soft.max_stable_dt());
     }
 
@@ -511,7 +566,8 @@ mod stiffness_tests {
     fn the_limit_is_sharp() {
         // Stepping just below the limit stays bounded; just above it grows.
         use crate::integrate::rk4_step;
-        let car = QuarterCar::new(&VehicleParams::thesis_quarter(), ModelOptions::linear()).unwrap();
+        let car =
+            QuarterCar::new(&VehicleParams::thesis_quarter(), ModelOptions::linear()).unwrap();
         let limit = car.max_stable_dt();
         let grows = |dt: f64, c: [f64; 1]| {
             let mut s = [0.0, 0.0, 0.01, 0.0];

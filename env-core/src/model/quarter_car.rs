@@ -54,13 +54,18 @@ mod tests {
             let amplitude = 0.01;
             let dt = 1e-3;
             let duration = 25.0;
-            let states = run_constant_damping(&car, [c], dt, duration, |t| [amplitude * (omega * t).sin()]);
+            let states =
+                run_constant_damping(&car, [c], dt, duration, |t| [amplitude * (omega * t).sin()]);
             let (x1, x2) = analytic(&p, c, omega);
             let sim_x1 = fitted_amplitude(&states, 0, dt, omega, 5.0);
             let sim_x2 = fitted_amplitude(&states, 2, dt, omega, 5.0);
             for (sim, exact, what) in [(sim_x1, x1.norm(), "x1"), (sim_x2, x2.norm(), "x2")] {
                 let rel = (sim / amplitude - exact).abs() / exact;
-                assert!(rel < 0.005, "{freq} Hz {what}: sim gain {} vs analytic {exact}", sim / amplitude);
+                assert!(
+                    rel < 0.005,
+                    "{freq} Hz {what}: sim gain {} vs analytic {exact}",
+                    sim / amplitude
+                );
             }
         }
     }

@@ -16,7 +16,11 @@ pub struct Bump {
 
 impl Default for Bump {
     fn default() -> Self {
-        Self { height: 0.1, length: 0.3, start: 0.0 }
+        Self {
+            height: 0.1,
+            length: 0.3,
+            start: 0.0,
+        }
     }
 }
 
@@ -37,7 +41,11 @@ impl Bump {
     #[inline]
     pub fn height_at(&self, x: f64) -> f64 {
         let u = x - self.start;
-        if (0.0..=self.length).contains(&u) { self.height * (std::f64::consts::PI * u / self.length).sin() } else { 0.0 }
+        if (0.0..=self.length).contains(&u) {
+            self.height * (std::f64::consts::PI * u / self.length).sin()
+        } else {
+            0.0
+        }
     }
 }
 

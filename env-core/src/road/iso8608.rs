@@ -86,12 +86,17 @@ impl Iso8608 {
     /// Geometric-mean Gd(n0) of a road class "A".."H" (m^3).
     pub fn class_gd_n0(class: &str) -> Result<f64> {
         let index = match class.trim() {
-            c if c.len() == 1 => CLASSES.iter().position(|&k| k.eq_ignore_ascii_case(&c.chars().next().unwrap())),
+            c if c.len() == 1 => CLASSES
+                .iter()
+                .position(|&k| k.eq_ignore_ascii_case(&c.chars().next().unwrap())),
             _ => None,
         };
         match index {
             Some(i) => Ok(16e-6 * 4f64.powi(i as i32)),
-            None => Err(Error::invalid("road_class", format!("must be one of A, B, C, D, E, F, G, H, got {class:?}"))),
+            None => Err(Error::invalid(
+                "road_class",
+                format!("must be one of A, B, C, D, E, F, G, H, got {class:?}"),
+            )),
         }
     }
 
@@ -103,7 +108,10 @@ impl Iso8608 {
     /// The thesis' parametrisation, eq 5.13 with integer k = 3..9: Gd(n0) = 2^(2k-1) * 1e-6.
     pub fn thesis_k(k: i64) -> Result<Self> {
         if !(3..=9).contains(&k) {
-            return Err(Error::invalid("thesis_k", format!("must be an integer from 3 to 9 (eq 5.13), got {k}")));
+            return Err(Error::invalid(
+                "thesis_k",
+                format!("must be an integer from 3 to 9 (eq 5.13), got {k}"),
+            ));
         }
         Self::with_gd_n0(2f64.powi(2 * k as i32 - 1) * 1e-6)
     }
@@ -115,7 +123,10 @@ impl Iso8608 {
         require_positive("n_min", self.n_min)?;
         require_positive("n_max", self.n_max)?;
         if self.n_min >= self.n_max {
-            return Err(Error::invalid("n_min", format!("must be < n_max ({}), got {}", self.n_max, self.n_min)));
+            return Err(Error::invalid(
+                "n_min",
+                format!("must be < n_max ({}), got {}", self.n_max, self.n_min),
+            ));
         }
         Ok(())
     }
@@ -166,7 +177,11 @@ pub struct Synthesizer {
 
 impl std::fmt::Debug for Synthesizer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Synthesizer").field("spec", &self.spec).field("n_samples", &self.n_samples).field("dx", &self.dx).finish()
+        f.debug_struct("Synthesizer")
+            .field("spec", &self.spec)
+            .field("n_samples", &self.n_samples)
+            .field("dx", &self.dx)
+            .finish()
     }
 }
 
@@ -183,16 +198,26 @@ impl Synthesizer {
         spec.validate()?;
         require_positive("road_dx", dx)?;
         if n_samples < 4 {
-            return Err(Error::invalid("length", format!("must cover at least 4 samples of road_dx, got {n_samples}")));
+            return Err(Error::invalid(
+                "length",
+                format!("must cover at least 4 samples of road_dx, got {n_samples}"),
+            ));
         }
         if n_samples > 1 << 28 {
-            return Err(Error::invalid("length", format!("too long: {n_samples} samples (at most 2^28)")));
+            return Err(Error::invalid(
+                "length",
+                format!("too long: {n_samples} samples (at most 2^28)"),
+            ));
         }
         let nyquist = 0.5 / dx;
         if spec.n_max >= nyquist {
             return Err(Error::invalid(
                 "road_dx",
-                format!("must be < 1/(2 n_max) = {} m to resolve n_max = {} cycles/m, got {dx}", 0.5 / spec.n_max, spec.n_max),
+                format!(
+                    "must be < 1/(2 n_max) = {} m to resolve n_max = {} cycles/m, got {dx}",
+                    0.5 / spec.n_max,
+                    spec.n_max
+                ),
             ));
         }
         let dn = 1.0 / (n_samples as f64 * dx);
@@ -209,7 +234,11 @@ impl Synthesizer {
                     spec.band_power(lo, hi)
                 }
                 SpectralWeighting::PointSample => {
-                    if centre >= spec.n_min && centre <= spec.n_max { dn * spec.psd(centre) } else { 0.0 }
+                    if centre >= spec.n_min && centre <= spec.n_max {
+                        dn * spec.psd(centre)
+                    } else {
+                        0.0
+                    }
                 }
             };
             if power > 0.0 {
@@ -222,11 +251,22 @@ impl Synthesizer {
         if first_bin == usize::MAX {
             return Err(Error::invalid(
                 "length",
-                format!("the road (N*dx = {} m) is too short to hold any wavelength of the band", n_samples as f64 * dx),
+                format!(
+                    "the road (N*dx = {} m) is too short to hold any wavelength of the band",
+                    n_samples as f64 * dx
+                ),
             ));
         }
         let plan = RealFftPlanner::<f64>::new().plan_fft_inverse(n_samples);
-        Ok(Self { spec, n_samples, dx, half_amplitudes, first_bin, last_bin, plan })
+        Ok(Self {
+            spec,
+            n_samples,
+            dx,
+            half_amplitudes,
+            first_bin,
+            last_bin,
+            plan,
+        })
     }
 
     /// Number of samples per profile.
@@ -261,7 +301,9 @@ impl Synthesizer {
         }
         out.clear();
         out.resize(self.n_samples, 0.0);
-        scratch.fft.resize(self.plan.get_scratch_len(), Complex::new(0.0, 0.0));
+        scratch
+            .fft
+            .resize(self.plan.get_scratch_len(), Complex::new(0.0, 0.0));
         // The DC and Nyquist terms are exactly zero, so the transform cannot fail.
         self.plan
             .process_with_scratch(&mut scratch.spectrum, out, &mut scratch.fft)
@@ -295,7 +337,11 @@ mod tests {
     fn profile(spec: Iso8608, n: usize, dx: f64, seed: u64) -> Vec<f64> {
         let synth = Synthesizer::new(spec, n, dx).unwrap();
         let mut out = Vec::new();
-        synth.generate(&mut rng_from_seed(seed), &mut SynthScratch::default(), &mut out);
+        synth.generate(
+            &mut rng_from_seed(seed),
+            &mut SynthScratch::default(),
+            &mut out,
+        );
         out
     }
 
@@ -328,13 +374,25 @@ mod tests {
     fn rms_matches_the_closed_form() {
         for (class, expected_mm) in [("A", 3.8), ("C", 15.2)] {
             let spec = Iso8608::class(class).unwrap();
-            assert!((spec.rms() * 1e3 - expected_mm).abs() < 0.05, "{class}: {}", spec.rms());
+            assert!(
+                (spec.rms() * 1e3 - expected_mm).abs() < 0.05,
+                "{class}: {}",
+                spec.rms()
+            );
             let z = profile(spec, 400_000, 0.05, 7);
             let rel = (rms(&z) - spec.rms()).abs() / spec.rms();
-            assert!(rel < 0.05, "class {class}: rms {} vs {}", rms(&z), spec.rms());
+            assert!(
+                rel < 0.05,
+                "class {class}: rms {} vs {}",
+                rms(&z),
+                spec.rms()
+            );
         }
         // Point sampling (eq 5.12 literally) also converges for a long road.
-        let literal = Iso8608 { weighting: SpectralWeighting::PointSample, ..Iso8608::class("C").unwrap() };
+        let literal = Iso8608 {
+            weighting: SpectralWeighting::PointSample,
+            ..Iso8608::class("C").unwrap()
+        };
         let z = profile(literal, 400_000, 0.05, 8);
         assert!((rms(&z) - literal.rms()).abs() / literal.rms() < 0.05);
     }
@@ -345,8 +403,9 @@ mod tests {
         let dx = 0.05;
         let z = profile(spec, 1_600_000, dx, 3);
         let seg = 1 << 15;
-        let window: Vec<f64> =
-            (0..seg).map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / seg as f64).cos()).collect();
+        let window: Vec<f64> = (0..seg)
+            .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / seg as f64).cos())
+            .collect();
         let w2: f64 = window.iter().map(|w| w * w).sum();
         let fft = RealFftPlanner::<f64>::new().plan_fft_forward(seg);
         let mut psd = vec![0.0; seg / 2 + 1];
@@ -370,11 +429,18 @@ mod tests {
         let mut lo = spec.n_min;
         while lo * 2.0 <= spec.n_max {
             let hi = lo * 2.0;
-            let bins: Vec<usize> = (1..psd.len()).filter(|&i| (i as f64 * dn) >= lo && (i as f64 * dn) < hi).collect();
-            let measured: f64 = bins.iter().map(|&i| psd[i] / count as f64).sum::<f64>() / bins.len() as f64;
-            let expected: f64 = bins.iter().map(|&i| spec.psd(i as f64 * dn)).sum::<f64>() / bins.len() as f64;
+            let bins: Vec<usize> = (1..psd.len())
+                .filter(|&i| (i as f64 * dn) >= lo && (i as f64 * dn) < hi)
+                .collect();
+            let measured: f64 =
+                bins.iter().map(|&i| psd[i] / count as f64).sum::<f64>() / bins.len() as f64;
+            let expected: f64 =
+                bins.iter().map(|&i| spec.psd(i as f64 * dn)).sum::<f64>() / bins.len() as f64;
             let rel = (measured - expected).abs() / expected;
-            assert!(rel < 0.2, "octave [{lo:.4}, {hi:.4}) cycles/m: PSD {measured:.3e} vs Gd {expected:.3e}");
+            assert!(
+                rel < 0.2,
+                "octave [{lo:.4}, {hi:.4}) cycles/m: PSD {measured:.3e} vs Gd {expected:.3e}"
+            );
             lo = hi;
         }
     }
@@ -392,7 +458,10 @@ mod tests {
     #[test]
     fn bad_inputs_are_rejected_with_names() {
         let spec = Iso8608::class("A").unwrap();
-        assert_eq!(Synthesizer::new(spec, 1000, 0.5).unwrap_err().name, "road_dx");
+        assert_eq!(
+            Synthesizer::new(spec, 1000, 0.5).unwrap_err().name,
+            "road_dx"
+        );
         assert_eq!(Synthesizer::new(spec, 2, 0.05).unwrap_err().name, "length");
         assert_eq!(Iso8608::with_gd_n0(-1.0).unwrap_err().name, "gd_n0");
         let bad_band = Iso8608 { n_min: 3.0, ..spec };

@@ -6,6 +6,6 @@ pub mod iso8608;
 pub mod profile;
 
 pub use bump::Bump;
+pub use iso8608::SynthScratch;
 pub use iso8608::{Iso8608, SpectralWeighting, Synthesizer};
 pub use profile::{RoadGenerator, RoadProfile, RoadSpec, SampledProfile};
-pub use iso8608::SynthScratch;

@@ -43,7 +43,11 @@ impl SampledProfile {
         if let Some(&first) = heights.first() {
             heights.push(first);
         }
-        Self { heights, dx, inv_dx: 1.0 / dx }
+        Self {
+            heights,
+            dx,
+            inv_dx: 1.0 / dx,
+        }
     }
 
     /// The N synthesised heights (m), without the wrap-around copy.
@@ -139,7 +143,10 @@ impl RoadGenerator {
                 require_positive("road_length", length)?;
                 let wanted = (length / dx).ceil();
                 if !(wanted <= (1u64 << 28) as f64) {
-                    return Err(Error::invalid("road_length", format!("too long for road_dx = {dx} m: {wanted} samples")));
+                    return Err(Error::invalid(
+                        "road_length",
+                        format!("too long for road_dx = {dx} m: {wanted} samples"),
+                    ));
                 }
                 GeneratorKind::Iso(Synthesizer::new(psd, next_fast_len(wanted as usize), dx)?)
             }
@@ -162,7 +169,13 @@ impl RoadGenerator {
 
     /// Realise a road into `profile`, reusing its memory. Random profiles are scaled by
     /// `amplitude_scale` (sqrt of the ratio of the wanted Gd(n0) to the generator's).
-    pub fn realise_into(&self, rng: &mut EnvRng, scratch: &mut SynthScratch, amplitude_scale: f64, profile: &mut RoadProfile) {
+    pub fn realise_into(
+        &self,
+        rng: &mut EnvRng,
+        scratch: &mut SynthScratch,
+        amplitude_scale: f64,
+        profile: &mut RoadProfile,
+    ) {
         match &self.kind {
             GeneratorKind::Flat => *profile = RoadProfile::Flat,
             GeneratorKind::Bump(b) => *profile = RoadProfile::Bump(*b),
@@ -207,7 +220,12 @@ mod tests {
 
     #[test]
     fn rear_wheel_sees_the_front_profile_delayed() {
-        let generator = RoadGenerator::new(&RoadSpec::Iso8608 { psd: Iso8608::class("C").unwrap(), dx: 0.05, length: 100.0 }).unwrap();
+        let generator = RoadGenerator::new(&RoadSpec::Iso8608 {
+            psd: Iso8608::class("C").unwrap(),
+            dx: 0.05,
+            length: 100.0,
+        })
+        .unwrap();
         let road = generator.realise(&mut rng_from_seed(1));
         let wheelbase = 2.814;
         let speed = 60.0 / 3.6;

@@ -1,0 +1,404 @@
+//! Configuration from named values (the keyword arguments of the Python API).
+//!
+//! The bindings turn Python objects into [`Value`]s and hand the whole keyword list to the
+//! builders here, so that parsing, defaults and validation live in one place, in Rust, and
+//! every error names the keyword it is about. Unknown keywords are rejected.
+
+use crate::control::{Controller, Law};
+use crate::error::{Error, Result};
+use crate::model::ModelOptions;
+use crate::params::{ModelKind, VehicleParams};
+use crate::road::{Bump, Iso8608, RoadSpec, SpectralWeighting};
+use crate::simulate::SimulationConfig;
+
+/// A keyword argument's value.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    /// Python `None`.
+    None,
+    /// A boolean.
+    Bool(bool),
+    /// An integer.
+    Int(i64),
+    /// A float.
+    Float(f64),
+    /// A string.
+    Str(String),
+    /// A sequence of numbers.
+    Floats(Vec<f64>),
+    /// A sequence of strings.
+    Strs(Vec<String>),
+    /// A mapping from names to numbers.
+    Map(Vec<(String, f64)>),
+}
+
+impl Value {
+    fn kind(&self) -> &'static str {
+        match self {
+            Self::None => "None",
+            Self::Bool(_) => "bool",
+            Self::Int(_) => "int",
+            Self::Float(_) => "float",
+            Self::Str(_) => "str",
+            Self::Floats(_) => "sequence of numbers",
+            Self::Strs(_) => "sequence of strings",
+            Self::Map(_) => "dict",
+        }
+    }
+}
+
+/// Keyword arguments being consumed; whatever is left at [`Kwargs::finish`] is an error.
+#[derive(Debug)]
+pub struct Kwargs {
+    entries: Vec<(String, Value)>,
+    known: Vec<&'static str>,
+}
+
+impl Kwargs {
+    /// Wrap a keyword list.
+    pub fn new(entries: Vec<(String, Value)>) -> Self {
+        Self {
+            entries,
+            known: Vec::new(),
+        }
+    }
+
+    fn take(&mut self, name: &'static str) -> Option<Value> {
+        self.known.push(name);
+        let index = self.entries.iter().position(|(k, _)| k == name)?;
+        match self.entries.remove(index).1 {
+            Value::None => None,
+            v => Some(v),
+        }
+    }
+
+    fn type_error(name: &str, expected: &str, got: &Value) -> Error {
+        Error::invalid(name, format!("must be {expected}, got a {}", got.kind()))
+    }
+
+    /// Whether `name` was given (and not None); does not consume it.
+    pub fn has(&self, name: &str) -> bool {
+        self.entries
+            .iter()
+            .any(|(k, v)| k == name && *v != Value::None)
+    }
+
+    /// A real number (ints accepted, bools not).
+    pub fn f64(&mut self, name: &'static str) -> Result<Option<f64>> {
+        match self.take(name) {
+            None => Ok(None),
+            Some(Value::Float(x)) => Ok(Some(x)),
+            Some(Value::Int(i)) => Ok(Some(i as f64)),
+            Some(v) => Err(Self::type_error(name, "a number", &v)),
+        }
+    }
+
+    /// A real number with a default.
+    pub fn f64_or(&mut self, name: &'static str, default: f64) -> Result<f64> {
+        Ok(self.f64(name)?.unwrap_or(default))
+    }
+
+    /// An integer (integral floats are not accepted: a seed of 1.5 is a mistake).
+    pub fn i64(&mut self, name: &'static str) -> Result<Option<i64>> {
+        match self.take(name) {
+            None => Ok(None),
+            Some(Value::Int(i)) => Ok(Some(i)),
+            Some(v) => Err(Self::type_error(name, "an integer", &v)),
+        }
+    }
+
+    /// A boolean.
+    pub fn bool_or(&mut self, name: &'static str, default: bool) -> Result<bool> {
+        match self.take(name) {
+            None => Ok(default),
+            Some(Value::Bool(b)) => Ok(b),
+            Some(v) => Err(Self::type_error(name, "True or False", &v)),
+        }
+    }
+
+    /// A string.
+    pub fn str(&mut self, name: &'static str) -> Result<Option<String>> {
+        match self.take(name) {
+            None => Ok(None),
+            Some(Value::Str(s)) => Ok(Some(s)),
+            Some(v) => Err(Self::type_error(name, "a string", &v)),
+        }
+    }
+
+    /// A string with a default.
+    pub fn str_or(&mut self, name: &'static str, default: &str) -> Result<String> {
+        Ok(self.str(name)?.unwrap_or_else(|| default.to_string()))
+    }
+
+    /// A mapping of names to numbers.
+    pub fn map(&mut self, name: &'static str) -> Result<Vec<(String, f64)>> {
+        match self.take(name) {
+            None => Ok(Vec::new()),
+            Some(Value::Map(m)) => Ok(m),
+            Some(v) => Err(Self::type_error(name, "a dict of names to numbers", &v)),
+        }
+    }
+
+    /// A sequence of numbers.
+    pub fn floats(&mut self, name: &'static str) -> Result<Option<Vec<f64>>> {
+        match self.take(name) {
+            None => Ok(None),
+            Some(Value::Floats(v)) => Ok(Some(v)),
+            Some(v) => Err(Self::type_error(name, "a sequence of numbers", &v)),
+        }
+    }
+
+    /// A sequence of strings (a single string counts as one).
+    pub fn strs(&mut self, name: &'static str) -> Result<Option<Vec<String>>> {
+        match self.take(name) {
+            None => Ok(None),
+            Some(Value::Strs(v)) => Ok(Some(v)),
+            Some(Value::Str(s)) => Ok(Some(vec![s])),
+            Some(v) => Err(Self::type_error(name, "a sequence of strings", &v)),
+        }
+    }
+
+    /// Fail on any keyword nobody consumed.
+    pub fn finish(self, what: &str) -> Result<()> {
+        if let Some((name, _)) = self.entries.first() {
+            let mut known = self.known.clone();
+            known.sort_unstable();
+            known.dedup();
+            return Err(Error::invalid(
+                name.clone(),
+                format!(
+                    "is not a keyword argument of {what}; accepted: {}",
+                    known.join(", ")
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Parse `model`, `preset` and `params` into validated vehicle parameters.
+pub fn vehicle_params(kw: &mut Kwargs, model: ModelKind) -> Result<VehicleParams> {
+    let preset = kw.str_or("preset", model.default_preset())?;
+    let overrides = kw.map("params")?;
+    VehicleParams::preset(&preset, model)?.with_overrides(&overrides)
+}
+
+/// Parse the model options (`tire_liftoff`, `travel_limit`, `bump_stop_stiffness`).
+pub fn model_options(kw: &mut Kwargs, tire_liftoff_default: bool) -> Result<ModelOptions> {
+    let defaults = ModelOptions::default();
+    let options = ModelOptions {
+        tire_liftoff: kw.bool_or("tire_liftoff", tire_liftoff_default)?,
+        travel_limit: kw.f64_or("travel_limit", defaults.travel_limit)?,
+        bump_stop_stiffness: kw.f64_or("bump_stop_stiffness", defaults.bump_stop_stiffness)?,
+    };
+    options.validate()?;
+    Ok(options)
+}
+
+/// Parse the ISO 8608 PSD keywords: `road_class` or `gd_n0` or `thesis_k` (at most one),
+/// `waviness`, `n_min`, `n_max`, `spectral_weighting`.
+pub fn iso_psd(kw: &mut Kwargs, default_class: &str) -> Result<Iso8608> {
+    let class = kw.str("road_class")?;
+    let gd = kw.f64("gd_n0")?;
+    let k = kw.i64("thesis_k")?;
+    let given = [class.is_some(), gd.is_some(), k.is_some()]
+        .iter()
+        .filter(|b| **b)
+        .count();
+    if given > 1 {
+        return Err(Error::invalid(
+            "road_class",
+            "give only one of road_class, gd_n0 and thesis_k",
+        ));
+    }
+    let base = match (class, gd, k) {
+        (Some(c), _, _) => Iso8608::class(&c)?,
+        (_, Some(g), _) => Iso8608::with_gd_n0(g)?,
+        (_, _, Some(k)) => Iso8608::thesis_k(k)?,
+        _ => Iso8608::class(default_class)?,
+    };
+    let weighting = match kw.str("spectral_weighting")? {
+        Some(w) => SpectralWeighting::parse(&w)?,
+        None => base.weighting,
+    };
+    let psd = Iso8608 {
+        waviness: kw.f64_or("waviness", base.waviness)?,
+        n_min: kw.f64_or("n_min", base.n_min)?,
+        n_max: kw.f64_or("n_max", base.n_max)?,
+        weighting,
+        ..base
+    };
+    psd.validate()?;
+    Ok(psd)
+}
+
+/// Parse the bump geometry keywords.
+pub fn bump(kw: &mut Kwargs) -> Result<Bump> {
+    let d = Bump::default();
+    let b = Bump {
+        height: kw.f64_or("bump_height", d.height)?,
+        length: kw.f64_or("bump_length", d.length)?,
+        start: kw.f64_or("bump_start", d.start)?,
+    };
+    b.validate()?;
+    Ok(b)
+}
+
+/// Keywords of the ISO 8608 road.
+pub const ISO_KEYWORDS: [&str; 9] = [
+    "road_class",
+    "gd_n0",
+    "thesis_k",
+    "waviness",
+    "n_min",
+    "n_max",
+    "spectral_weighting",
+    "road_dx",
+    "road_length",
+];
+/// Keywords of the bump road.
+pub const BUMP_KEYWORDS: [&str; 3] = ["bump_height", "bump_length", "bump_start"];
+
+/// Default road sample spacing (m).
+pub const DEFAULT_ROAD_DX: f64 = 0.05;
+
+/// Parse `road` and its keywords; `min_length` (m) is how much road the run needs.
+pub fn road_spec(kw: &mut Kwargs, min_length: f64) -> Result<RoadSpec> {
+    let road = kw.str_or("road", "iso8608")?;
+    let keywords_of = |kind: &str| -> &'static [&'static str] {
+        match kind {
+            "iso8608" => &ISO_KEYWORDS,
+            "bump" => &BUMP_KEYWORDS,
+            _ => &[],
+        }
+    };
+    for other in ["iso8608", "bump"] {
+        if other != road {
+            if let Some(name) = keywords_of(other).iter().find(|k| kw.has(k)) {
+                return Err(Error::invalid(
+                    *name,
+                    format!("applies to road=\"{other}\" only, but road=\"{road}\""),
+                ));
+            }
+        }
+    }
+    match road.as_str() {
+        "iso8608" => {
+            let psd = iso_psd(kw, "C")?;
+            let dx = kw.f64_or("road_dx", DEFAULT_ROAD_DX)?;
+            let length = kw.f64_or("road_length", min_length)?;
+            Ok(RoadSpec::Iso8608 { psd, dx, length })
+        }
+        "bump" => Ok(RoadSpec::Bump(bump(kw)?)),
+        "flat" => Ok(RoadSpec::Flat),
+        other => Err(Error::invalid(
+            "road",
+            format!("must be \"iso8608\", \"bump\" or \"flat\", got {other:?}"),
+        )),
+    }
+}
+
+/// Parse `controller` and `controller_params`.
+pub fn controller(kw: &mut Kwargs, default: &str) -> Result<Controller> {
+    let name = kw.str_or("controller", default)?;
+    let params = kw.map("controller_params")?;
+    Ok(Controller::Law(Law::from_name(&name, &params)?))
+}
+
+/// Build a [`SimulationConfig`] from the keywords of `suspension_gym.simulate`.
+pub fn simulation(entries: Vec<(String, Value)>) -> Result<SimulationConfig> {
+    let mut kw = Kwargs::new(entries);
+    let model = ModelKind::parse(&kw.str_or("model", "half")?)?;
+    let params = vehicle_params(&mut kw, model)?;
+    let options = model_options(&mut kw, true)?;
+    let speed_kmh = kw.f64_or("speed_kmh", 60.0)?;
+    crate::error::require_positive("speed_kmh", speed_kmh)?;
+    let duration = kw.f64_or("duration", 10.0)?;
+    crate::error::require_positive("duration", duration)?;
+    let speed = speed_kmh / 3.6;
+    let road = road_spec(&mut kw, speed * duration + params.wheelbase() + 1.0)?;
+    let seed = kw.i64("seed")?.unwrap_or(0);
+    let dt = kw.f64_or("dt", 1e-4)?;
+    let damper_tau = kw.f64_or("damper_tau", 0.0)?;
+    let controller = controller(&mut kw, "passive")?;
+    kw.finish("simulate()")?;
+    Ok(SimulationConfig {
+        params,
+        options,
+        road,
+        seed: seed as u64,
+        speed,
+        duration,
+        dt,
+        damper_tau,
+        controller,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn kw(pairs: &[(&str, Value)]) -> Vec<(String, Value)> {
+        pairs
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect()
+    }
+
+    #[test]
+    fn defaults_and_overrides() {
+        let c = simulation(kw(&[
+            ("speed_kmh", Value::Int(80)),
+            ("model", Value::Str("quarter".into())),
+        ]))
+        .unwrap();
+        assert_eq!(c.params.model, ModelKind::Quarter);
+        assert!((c.speed - 80.0 / 3.6).abs() < 1e-12);
+        assert!(c.options.tire_liftoff);
+        assert!(matches!(c.road, RoadSpec::Iso8608 { .. }));
+    }
+
+    #[test]
+    fn every_error_names_its_keyword() {
+        let cases: Vec<(Vec<(String, Value)>, &str)> = vec![
+            (kw(&[("road_class", Value::Str("Q".into()))]), "road_class"),
+            (
+                kw(&[("controller", Value::Str("sky".into()))]),
+                "controller",
+            ),
+            (kw(&[("speed_kmh", Value::Float(0.0))]), "speed_kmh"),
+            (kw(&[("speed_kmh", Value::Str("fast".into()))]), "speed_kmh"),
+            (kw(&[("dt", Value::Float(-1.0))]), "dt"),
+            (kw(&[("duration", Value::Float(-1.0))]), "duration"),
+            (kw(&[("road", Value::Str("gravel".into()))]), "road"),
+            (kw(&[("model", Value::Str("full".into()))]), "model"),
+            (
+                kw(&[("params", Value::Map(vec![("sprung_mass".into(), -3.0)]))]),
+                "params[\"sprung_mass\"]",
+            ),
+            (kw(&[("bogus", Value::Int(1))]), "bogus"),
+            (kw(&[("tire_liftoff", Value::Int(1))]), "tire_liftoff"),
+            (
+                kw(&[
+                    ("road_class", Value::Str("A".into())),
+                    ("gd_n0", Value::Float(1e-5)),
+                ]),
+                "road_class",
+            ),
+            (
+                kw(&[
+                    ("road", Value::Str("bump".into())),
+                    ("road_class", Value::Str("A".into())),
+                ]),
+                "road_class",
+            ),
+        ];
+        for (args, name) in cases {
+            let err = simulation(args.clone())
+                .and_then(|c| crate::simulate::simulate(&c))
+                .unwrap_err();
+            assert_eq!(err.name, name, "{args:?}: {err}");
+        }
+    }
+}

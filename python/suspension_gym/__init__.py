@@ -1,0 +1,56 @@
+"""suspension_gym: a Gymnasium-compatible, Rust-core simulator of a semi-active suspension.
+
+The physics (quarter car and half car, ISO 8608 and bump roads, the classical semi-active laws,
+metrics) lives in the Rust crate ``env-core``; this package wraps it.
+
+>>> import suspension_gym
+>>> res = suspension_gym.simulate(model="half", road="bump", speed_kmh=60,
+...                               controller="skyhook_on_off", tire_liftoff=False)
+>>> round(res["metrics"]["heave_peak"] * 1000, 1)  # peak body displacement (mm)
+1.2
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from . import _core, roads
+from ._core import __version__
+
+__all__ = ["simulate", "roads", "vehicle_params", "__version__"]
+
+
+def simulate(**kwargs: Any) -> dict[str, Any]:
+    """Run a closed-loop simulation entirely in Rust and return its time series and metrics.
+
+    The control law is evaluated at every integration step. Keywords (defaults in brackets):
+
+    - ``model``: ``"quarter"`` or ``"half"`` [``"half"``]
+    - ``preset``: ``"thesis_quarter"`` / ``"thesis_half"`` [the model's thesis preset];
+      ``params``: dict of parameter overrides (see :func:`vehicle_params` for the names)
+    - ``road``: ``"iso8608"``, ``"bump"`` or ``"flat"`` [``"iso8608"``]
+    - ISO road: ``road_class`` A-H [``"C"``] or ``gd_n0`` (m^3) or ``thesis_k`` (3-9, eq 5.13);
+      ``waviness`` [2], ``n_min`` / ``n_max`` (cycles/m) [0.011 / 2.83], ``road_dx`` (m)
+      [0.05], ``road_length`` (m) [what the run needs], ``spectral_weighting``
+      [``"bin_integral"``; ``"point_sample"`` is eq 5.12 literally], ``seed`` [0]
+    - bump road: ``bump_height`` (m) [0.1], ``bump_length`` (m) [0.3], ``bump_start`` (m) [0]
+    - ``speed_kmh`` [60], ``duration`` (s) [10], ``dt`` (s) [1e-4]
+    - ``tire_liftoff`` [True; False is the thesis' linear tyre], ``travel_limit`` (m) [0.1],
+      ``bump_stop_stiffness`` (N/m) [0 = none], ``damper_tau`` (s) [0 = ideal damper]
+    - ``controller``: a law of :data:`suspension_gym.baselines.NAMES` [``"passive"``];
+      ``controller_params``: dict, e.g. ``{"alpha": 0.85}`` for ``hybrid_sh_gh``
+
+    Returns a dict of numpy arrays: ``t``, ``heave``, ``heave_acc``, ``pitch`` and ``pitch_acc``
+    (half car only); per wheel, shape ``(T, n_wheels)``, front first: ``wheel_acc``,
+    ``body_acc`` (at the mount), ``deflection``, ``stroke_velocity``, ``damping``,
+    ``damper_force``, ``tire_force`` (dynamic), ``road``; ``transmissibility_freq`` (Hz) and
+    ``transmissibility`` (F, n_wheels); and ``metrics``, a dict of floats.
+
+    Invalid keywords or values raise ``ValueError`` naming the keyword.
+    """
+    return _core.simulate(**kwargs)
+
+
+def vehicle_params(model: str = "half", preset: str | None = None, params: dict | None = None) -> dict[str, float]:
+    """The named parameters (SI units) of a preset, with optional overrides applied and validated."""
+    return _core.vehicle_params(model, preset, params)
