@@ -4,6 +4,7 @@
 //! suspension system for road vehicle" (N. Bharadwaj, DTU 2016); equation numbers in comments
 //! refer to it.
 
+pub mod batch;
 pub mod config;
 pub mod control;
 pub mod damper;

@@ -235,10 +235,10 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
         }
     }
 
-    /// Add one sample: the outputs of an evaluation at the start of a step, the body heave and
-    /// pitch there, and the damping coefficients held over the step.
+    /// Add one sample: the outputs of an evaluation at the start of a step and the body heave
+    /// and pitch there. Returns the Wk-weighted heave acceleration of the sample.
     #[inline(always)]
-    pub fn push(&mut self, k: &MetricConstants<W>, out: &Outputs<T, W>, heave: T, pitch: T) {
+    pub fn push(&mut self, k: &MetricConstants<W>, out: &Outputs<T, W>, heave: T, pitch: T) -> T {
         let one = T::splat(1.0);
         let zero = T::splat(0.0);
         self.samples += one;
@@ -272,6 +272,7 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
             power += out.damper_force[w] * out.kinematics.stroke_velocity[w];
         }
         self.dissipated_energy += power * k.dt;
+        weighted
     }
 
     /// The metrics of lane `lane`.
@@ -388,6 +389,33 @@ pub struct Metrics<const W: usize> {
 }
 
 impl<const W: usize> Metrics<W> {
+    /// The names [`Metrics::to_pairs`] produces, in order.
+    pub fn names() -> Vec<String> {
+        let z = [0.0; W];
+        let zero = Self {
+            samples: 0,
+            duration: 0.0,
+            heave_acc_rms: 0.0,
+            heave_acc_peak: 0.0,
+            pitch_acc_rms: 0.0,
+            pitch_acc_peak: 0.0,
+            iso_weighted_heave_rms: 0.0,
+            heave_jerk_rms: 0.0,
+            heave_peak: 0.0,
+            pitch_peak: 0.0,
+            wheel_acc_rms: z,
+            wheel_acc_peak: z,
+            tyre_load_ratio_rms: 0.0,
+            tyre_load_ratio_rms_per_wheel: z,
+            liftoff_fraction: z,
+            stroke_rms: z,
+            stroke_peak: z,
+            overtravel_fraction: z,
+            dissipated_energy: 0.0,
+        };
+        zero.to_pairs().into_iter().map(|p| p.0).collect()
+    }
+
     /// Flat list of (name, value), per-wheel entries suffixed `_front` / `_rear` for the half
     /// car and unsuffixed for the quarter car; `stroke_peak`, `liftoff_fraction` and
     /// `overtravel_fraction` also appear as the maximum over the wheels.

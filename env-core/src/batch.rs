@@ -1,0 +1,946 @@
+//! The batched stepping engine behind every environment.
+//!
+//! A batch of N independent sub-environments is stored in chunks of [`LANES`] environments in
+//! structure-of-arrays form ([`Lanes`] per state entry), so that the equations of motion, the
+//! damper, the reward and the metrics of a whole chunk are one vectorisable pass. Chunks are
+//! stepped in parallel over a rayon pool. A single environment is a batch of one, so it runs
+//! the very same arithmetic: sub-environment i of a batch seeded s is bit for bit the single
+//! environment seeded s + i, whatever the thread count or the chunking.
+//!
+//! One control step holds the commanded damping and integrates `substeps` RK4 steps of
+//! `physics_dt`; the road under each tyre is sampled at every stage time. The reward is the
+//! negative weighted sum of the mean squared comfort, road-holding and travel terms over the
+//! substeps.
+
+use rayon::prelude::*;
+
+use crate::damper::Damper;
+use crate::error::{Error, Result};
+use crate::integrate::{StageTime, rk4_step};
+use crate::metrics::{Accumulator, MetricConstants, WkFilter};
+use crate::model::{ModelOptions, Outputs, Vehicle};
+use crate::params::{ModelKind, VehicleParams};
+use crate::random::{EnvRng, rng_from_seed, uniform_index, uniform_range};
+use crate::real::{Lanes, Real};
+use crate::road::{Bump, Iso8608, RoadGenerator, RoadProfile, RoadSpec, SynthScratch};
+
+/// Environments per chunk.
+pub const LANES: usize = 4;
+type L = Lanes<LANES>;
+
+/// What a step does for a sub-environment whose episode has ended (gymnasium's autoreset).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AutoresetMode {
+    /// The next step resets it (ignoring its action) and returns the first observation.
+    NextStep,
+    /// The step that ends the episode resets it at once and returns the new first
+    /// observation; the final one is reported separately.
+    SameStep,
+    /// No autoreset: stepping an ended episode is an error (single environments).
+    Disabled,
+}
+
+impl AutoresetMode {
+    /// Parse "next_step" / "same_step" / "disabled".
+    pub fn parse(name: &str) -> Result<Self> {
+        match name.to_ascii_lowercase().as_str() {
+            "next_step" => Ok(Self::NextStep),
+            "same_step" => Ok(Self::SameStep),
+            "disabled" => Ok(Self::Disabled),
+            other => Err(Error::invalid(
+                "autoreset_mode",
+                format!("must be \"next_step\" or \"same_step\" (or \"disabled\"), got {other:?}"),
+            )),
+        }
+    }
+}
+
+/// What the observation holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ObservationMode {
+    /// Per damper: body velocity at the mount, stroke velocity, stroke, wheel velocity, body
+    /// acceleration at the mount; then each damper's coefficient normalised to [0, 1].
+    Sensors,
+    /// The sensors followed by the physical state vector and the tyre deflections.
+    Full,
+}
+
+impl ObservationMode {
+    /// Parse "sensors" / "full".
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "sensors" => Ok(Self::Sensors),
+            "full" => Ok(Self::Full),
+            other => Err(Error::invalid("observation_mode", format!("must be \"sensors\" or \"full\", got {other:?}"))),
+        }
+    }
+}
+
+/// Weights of the reward terms; the reward of a control step is
+/// `-(heave * mean(a_w^2) + pitch * mean(theta_ddot^2) + tyre * mean(sum (F_t/F_static)^2)
+///   + travel * mean(sum (stroke/travel_limit)^2))` over its substeps, where a_w is the ISO
+/// 2631-1 Wk-weighted heave acceleration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RewardWeights {
+    /// Weight of the squared Wk-weighted heave acceleration (per (m/s^2)^2).
+    pub heave: f64,
+    /// Weight of the squared pitch acceleration (per (rad/s^2)^2); unused by the quarter car.
+    pub pitch: f64,
+    /// Weight of the squared dynamic tyre load ratio, summed over the wheels.
+    pub tyre: f64,
+    /// Weight of the squared stroke over the travel limit, summed over the wheels.
+    pub travel: f64,
+}
+
+impl RewardWeights {
+    /// Names of the terms, in order.
+    pub const NAMES: [&'static str; 4] = ["heave", "pitch", "tyre", "travel"];
+
+    /// Defaults: each term scaled so that the passive car on the default road (class C at
+    /// 60 km/h) scores about -0.4 (heave), -0.2 (pitch), -0.3 (tyre) and -0.1 (travel) per step,
+    /// i.e. about -1 per step in all, and any other policy reads as a fraction of passive.
+    pub fn defaults(model: ModelKind) -> Self {
+        match model {
+            ModelKind::Half => Self { heave: 2.0, pitch: 0.5, tyre: 8.0, travel: 5.0 },
+            ModelKind::Quarter => Self { heave: 1.0, pitch: 0.0, tyre: 8.0, travel: 5.0 },
+        }
+    }
+
+    fn as_array(&self) -> [f64; 4] {
+        [self.heave, self.pitch, self.tyre, self.travel]
+    }
+
+    /// Check every weight is finite and >= 0.
+    pub fn validate(&self) -> Result<()> {
+        for (name, w) in Self::NAMES.iter().zip(self.as_array()) {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(Error::invalid(format!("reward_weights[{name:?}]"), format!("must be a finite number >= 0, got {w}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The road of every episode.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RoadChoice {
+    /// Flat road.
+    Flat,
+    /// The half-sine bump at the start of every episode.
+    Bump(Bump),
+    /// A fresh ISO 8608 profile every episode.
+    Iso {
+        /// PSD (its `gd_n0` is used unless `gd_n0_choices` is non-empty).
+        psd: Iso8608,
+        /// Sample spacing (m).
+        dx: f64,
+        /// Profile length (m); the profile is periodic beyond it.
+        length: f64,
+        /// Gd(n0) values to draw from uniformly at each reset; empty for `psd.gd_n0` always.
+        gd_n0_choices: Vec<f64>,
+    },
+}
+
+/// Everything that defines an environment (single or batched).
+#[derive(Clone, Debug)]
+pub struct EnvConfig {
+    /// Vehicle parameters (their `model` selects quarter or half car).
+    pub params: VehicleParams,
+    /// Tyre lift-off, travel limit, bump stop.
+    pub options: ModelOptions,
+    /// Road of every episode.
+    pub road: RoadChoice,
+    /// Forward speed range (m/s), drawn uniformly at each reset; equal ends for a fixed speed.
+    pub speed_range: (f64, f64),
+    /// Control period (s).
+    pub control_dt: f64,
+    /// RK4 substeps per control step.
+    pub substeps: usize,
+    /// Control steps per episode (truncation).
+    pub episode_steps: usize,
+    /// Damper lag time constant (s).
+    pub damper_tau: f64,
+    /// Reward weights.
+    pub reward_weights: RewardWeights,
+    /// Observation layout.
+    pub observation_mode: ObservationMode,
+    /// Actions in [-1, 1] mapped linearly onto [c_min, c_max] (else N*s/m).
+    pub normalize_actions: bool,
+    /// Autoreset behaviour.
+    pub autoreset: AutoresetMode,
+}
+
+/// Reward of a control step whose state became non-finite (it is then terminated).
+pub const NON_FINITE_PENALTY: f64 = -1000.0;
+
+impl EnvConfig {
+    /// Physics step (s).
+    pub fn physics_dt(&self) -> f64 {
+        self.control_dt / self.substeps as f64
+    }
+
+    /// Number of dampers (= wheels).
+    pub fn n_dampers(&self) -> usize {
+        self.params.n_wheels()
+    }
+
+    fn wheel_suffixes(&self) -> &'static [&'static str] {
+        match self.params.model {
+            ModelKind::Quarter => &[""],
+            ModelKind::Half => &["_front", "_rear"],
+        }
+    }
+
+    /// Names of the observation entries, in order.
+    pub fn observation_names(&self) -> Vec<String> {
+        let mut names = Vec::new();
+        for suffix in self.wheel_suffixes() {
+            for signal in ["body_velocity", "stroke_velocity", "stroke", "wheel_velocity", "body_acc"] {
+                names.push(format!("{signal}{suffix}"));
+            }
+        }
+        for suffix in self.wheel_suffixes() {
+            names.push(format!("damping{suffix}"));
+        }
+        if self.observation_mode == ObservationMode::Full {
+            let state: &[&str] = match self.params.model {
+                ModelKind::Quarter => &crate::model::quarter_car::STATE_NAMES,
+                ModelKind::Half => &crate::model::half_car::STATE_NAMES,
+            };
+            names.extend(state.iter().map(|s| s.to_string()));
+            for suffix in self.wheel_suffixes() {
+                names.push(format!("tire_deflection{suffix}"));
+            }
+        }
+        names
+    }
+
+    /// Length of the observation vector.
+    pub fn obs_dim(&self) -> usize {
+        let w = self.n_dampers();
+        6 * w + if self.observation_mode == ObservationMode::Full { self.params.model.state_len() + w } else { 0 }
+    }
+
+    /// Names of the per-episode values reported when an episode ends.
+    pub fn info_names(&self) -> Vec<String> {
+        let mut names: Vec<String> = match self.params.model {
+            ModelKind::Quarter => crate::metrics::Metrics::<1>::names(),
+            ModelKind::Half => crate::metrics::Metrics::<2>::names(),
+        };
+        for term in RewardWeights::NAMES {
+            if term == "pitch" && self.params.model == ModelKind::Quarter {
+                continue;
+            }
+            names.push(format!("reward_{term}"));
+        }
+        names.extend(["episode_return", "episode_length", "speed_kmh", "road_gd_n0"].map(String::from));
+        names
+    }
+
+    /// Check the configuration as a whole.
+    pub fn validate(&self) -> Result<()> {
+        self.params.validate()?;
+        self.options.validate()?;
+        crate::error::require_positive("control_dt", self.control_dt)?;
+        if self.substeps == 0 || self.substeps > 100_000 {
+            return Err(Error::invalid("physics_dt", "control_dt must be a whole multiple (1 to 100000) of physics_dt"));
+        }
+        if self.episode_steps == 0 {
+            return Err(Error::invalid("episode_duration", "must last at least one control step"));
+        }
+        let (lo, hi) = self.speed_range;
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
+            return Err(Error::invalid(
+                "speed_kmh_range",
+                format!("must be two speeds 0 < low <= high, got ({}, {}) km/h", lo * 3.6, hi * 3.6),
+            ));
+        }
+        Damper::<1>::new([0.0], [1.0], self.damper_tau, self.physics_dt())?;
+        self.reward_weights.validate()?;
+        if let RoadChoice::Iso { gd_n0_choices, .. } = &self.road {
+            for g in gd_n0_choices {
+                crate::error::require_positive("road_class_choices", *g)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn road_spec(&self) -> RoadSpec {
+        match &self.road {
+            RoadChoice::Flat => RoadSpec::Flat,
+            RoadChoice::Bump(b) => RoadSpec::Bump(*b),
+            RoadChoice::Iso { psd, dx, length, .. } => RoadSpec::Iso8608 { psd: *psd, dx: *dx, length: *length },
+        }
+    }
+}
+
+/// Seeds for a reset.
+#[derive(Clone, Copy, Debug)]
+pub enum Seeds<'a> {
+    /// Continue every generator's stream.
+    Continue,
+    /// Sub-environment i is seeded `base + i`.
+    Base(u64),
+    /// One seed per sub-environment.
+    PerEnv(&'a [u64]),
+}
+
+/// Buffers a step writes into; all of length N (times the row width where stated).
+pub struct StepBuffers<'a> {
+    /// Observations, N x obs_dim.
+    pub obs: &'a mut [f32],
+    /// Rewards, N.
+    pub reward: &'a mut [f64],
+    /// Terminated flags, N.
+    pub terminated: &'a mut [bool],
+    /// Truncated flags, N.
+    pub truncated: &'a mut [bool],
+    /// Per-episode values of episodes that ended this step, N x info_names().len().
+    pub info: &'a mut [f64],
+    /// Which rows of `info` are set, N.
+    pub info_mask: &'a mut [bool],
+    /// Final observations of episodes reset in this same step (SAME_STEP), N x obs_dim.
+    pub final_obs: &'a mut [f32],
+}
+
+/// Per-sub-environment data outside the vectorised hot loop.
+#[derive(Clone, Debug)]
+struct Slot {
+    rng: EnvRng,
+    /// The generator as it was before the current episode's reset draws (pickling replays them).
+    episode_rng: EnvRng,
+    road: RoadProfile,
+    speed: f64,
+    gd_n0: f64,
+    front_start: f64,
+    physics_steps: u64,
+    steps: usize,
+    episode_return: f64,
+    reward_terms: [f64; 4],
+    pending_reset: bool,
+    ended: bool,
+    started: bool,
+}
+
+#[derive(Clone, Debug)]
+struct Chunk<const W: usize, const S: usize> {
+    state: [L; S],
+    coefficient: [L; W],
+    accumulator: Accumulator<L, W>,
+    slots: Vec<Slot>,
+    road_buffer: Vec<[L; W]>,
+}
+
+/// Immutable data shared by all chunks.
+#[derive(Clone, Debug)]
+struct Shared<const W: usize, const S: usize> {
+    config: EnvConfig,
+    car: Vehicle<W, S>,
+    damper: Damper<W>,
+    generator: RoadGenerator,
+    reference_gd_n0: f64,
+    metrics: MetricConstants<W>,
+    wheelbase: f64,
+    physics_dt: f64,
+    obs_dim: usize,
+    n_info: usize,
+    weights: [f64; 4],
+    inv_travel_sq: f64,
+}
+
+/// The engine of one model (W wheels, state length S).
+#[derive(Debug)]
+pub struct Engine<const W: usize, const S: usize> {
+    shared: Shared<W, S>,
+    chunks: Vec<Chunk<W, S>>,
+    n_envs: usize,
+    pool: Option<rayon::ThreadPool>,
+    num_threads: usize,
+}
+
+/// Draw entropy for generators that were never seeded.
+pub fn entropy_seed() -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u128(std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0));
+    h.finish()
+}
+
+impl<const W: usize, const S: usize> Engine<W, S> {
+    /// Build `n_envs` sub-environments stepped over `num_threads` threads; generators that are
+    /// never seeded start from `entropy` + i.
+    pub fn new(config: EnvConfig, n_envs: usize, num_threads: usize, entropy: u64) -> Result<Self> {
+        config.validate()?;
+        if n_envs == 0 || n_envs > 1 << 24 {
+            return Err(Error::invalid("num_envs", format!("must be between 1 and 16777216, got {n_envs}")));
+        }
+        if num_threads == 0 || num_threads > 1024 {
+            return Err(Error::invalid("num_threads", format!("must be between 1 and 1024, got {num_threads}")));
+        }
+        let car = Vehicle::<W, S>::new(&config.params, config.options)?;
+        let physics_dt = config.physics_dt();
+        car.check_step("physics_dt", physics_dt)?;
+        let damper = Damper::<W>::new(
+            std::array::from_fn(|w| config.params.axles[w].c_min),
+            std::array::from_fn(|w| config.params.axles[w].c_max),
+            config.damper_tau,
+            physics_dt,
+        )?;
+        let generator = RoadGenerator::new(&config.road_spec())?;
+        let reference_gd_n0 = match &config.road {
+            RoadChoice::Iso { psd, .. } => psd.gd_n0,
+            _ => 0.0,
+        };
+        let metrics = MetricConstants {
+            dt: physics_dt,
+            inv_static_load: car.inv_static_load,
+            static_load: car.static_load,
+            travel_limit: config.options.travel_limit,
+            wk: WkFilter::new(physics_dt),
+        };
+        let travel = config.options.travel_limit;
+        let shared = Shared {
+            wheelbase: config.params.wheelbase(),
+            physics_dt,
+            obs_dim: config.obs_dim(),
+            n_info: config.info_names().len(),
+            weights: config.reward_weights.as_array(),
+            inv_travel_sq: if travel.is_finite() { 1.0 / (travel * travel) } else { 0.0 },
+            car,
+            damper,
+            generator,
+            reference_gd_n0,
+            metrics,
+            config,
+        };
+        let n_chunks = n_envs.div_ceil(LANES);
+        let chunks = (0..n_chunks)
+            .map(|c| {
+                let active = (n_envs - c * LANES).min(LANES);
+                let slots = (0..active)
+                    .map(|lane| {
+                        let rng = rng_from_seed(entropy.wrapping_add((c * LANES + lane) as u64));
+                        Slot {
+                            episode_rng: rng.clone(),
+                            rng,
+                            road: RoadProfile::Flat,
+                            speed: shared.config.speed_range.0,
+                            gd_n0: shared.reference_gd_n0,
+                            front_start: 0.0,
+                            physics_steps: 0,
+                            steps: 0,
+                            episode_return: 0.0,
+                            reward_terms: [0.0; 4],
+                            pending_reset: false,
+                            ended: false,
+                            started: false,
+                        }
+                    })
+                    .collect();
+                Chunk {
+                    state: [L::splat(0.0); S],
+                    coefficient: std::array::from_fn(|w| L::splat(shared.damper.c_min[w])),
+                    accumulator: Accumulator::new(),
+                    slots,
+                    road_buffer: vec![[L::splat(0.0); W]; 2 * shared.config.substeps + 1],
+                }
+            })
+            .collect();
+        let pool = if num_threads > 1 {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(num_threads)
+                    .build()
+                    .map_err(|e| Error::invalid("num_threads", format!("cannot start the thread pool: {e}")))?,
+            )
+        } else {
+            None
+        };
+        Ok(Self { shared, chunks, n_envs, pool, num_threads })
+    }
+
+    /// Number of sub-environments.
+    pub fn n_envs(&self) -> usize {
+        self.n_envs
+    }
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.shared.config
+    }
+    /// Worker threads.
+    pub fn num_threads(&self) -> usize {
+        self.num_threads
+    }
+
+    /// Physical state of sub-environment `i`.
+    pub fn state(&self, i: usize) -> [f64; S] {
+        let chunk = &self.chunks[i / LANES];
+        std::array::from_fn(|k| chunk.state[k].lane(i % LANES))
+    }
+
+    /// Whether every sub-environment has been reset at least once.
+    pub fn all_started(&self) -> bool {
+        self.chunks.iter().all(|c| c.slots.iter().all(|s| s.started))
+    }
+
+    /// Reset the sub-environments selected by `mask` (all if `None`) and write their first
+    /// observations into the matching rows of `obs` (N x obs_dim).
+    pub fn reset(&mut self, seeds: Seeds<'_>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
+        let n = self.n_envs;
+        if let Seeds::PerEnv(s) = seeds {
+            if s.len() != n {
+                return Err(Error::invalid("seed", format!("needs one seed per sub-environment ({n}), got {}", s.len())));
+            }
+        }
+        if let Some(m) = mask {
+            if m.len() != n {
+                return Err(Error::invalid("reset_mask", format!("must have {n} entries, got {}", m.len())));
+            }
+        }
+        if obs.len() != n * self.shared.obs_dim {
+            return Err(Error::invalid("obs", "buffer has the wrong size"));
+        }
+        let Self { shared, chunks, pool, .. } = self;
+        let shared = &*shared;
+        let obs_dim = shared.obs_dim;
+        let work = |c: usize, chunk: &mut Chunk<W, S>, obs: &mut [f32], scratch: &mut SynthScratch| {
+            for lane in 0..chunk.slots.len() {
+                let i = c * LANES + lane;
+                if mask.is_some_and(|m| !m[i]) {
+                    continue;
+                }
+                let seed = match seeds {
+                    Seeds::Continue => None,
+                    Seeds::Base(b) => Some(b.wrapping_add(i as u64)),
+                    Seeds::PerEnv(s) => Some(s[i]),
+                };
+                chunk.reset_lane(shared, lane, seed, scratch);
+                chunk.write_observation(shared, lane, None, &mut obs[lane * obs_dim..(lane + 1) * obs_dim]);
+            }
+        };
+        match pool {
+            Some(pool) if chunks.len() > 1 => pool.install(|| {
+                chunks
+                    .par_iter_mut()
+                    .zip(obs.par_chunks_mut(LANES * obs_dim))
+                    .enumerate()
+                    .for_each_init(SynthScratch::default, |scratch, (c, (chunk, obs))| work(c, chunk, obs, scratch))
+            }),
+            _ => {
+                let mut scratch = SynthScratch::default();
+                for (c, (chunk, obs)) in chunks.iter_mut().zip(obs.chunks_mut(LANES * obs_dim)).enumerate() {
+                    work(c, chunk, obs, &mut scratch);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Check actions without changing anything: N x n_dampers finite values.
+    pub fn check_actions(&self, actions: &[f32]) -> Result<()> {
+        let expected = self.n_envs * W;
+        if actions.len() != expected {
+            return Err(Error::invalid(
+                "action",
+                format!("must hold {} x {W} values, got {}", self.n_envs, actions.len()),
+            ));
+        }
+        if let Some(k) = actions.iter().position(|a| !a.is_finite()) {
+            return Err(Error::invalid(
+                "action",
+                format!("must be finite, got {} for sub-environment {} damper {}", actions[k], k / W, k % W),
+            ));
+        }
+        if !self.all_started() {
+            return Err(Error::invalid("action", "step() called before reset()"));
+        }
+        if self.shared.config.autoreset == AutoresetMode::Disabled {
+            if self.chunks.iter().any(|c| c.slots.iter().any(|s| s.ended)) {
+                return Err(Error::invalid("action", "the episode has ended; call reset() before step()"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Advance every sub-environment by one control step under `actions` (N x n_dampers).
+    /// Invalid actions are rejected before anything changes.
+    pub fn step(&mut self, actions: &[f32], out: StepBuffers<'_>) -> Result<()> {
+        self.check_actions(actions)?;
+        let n = self.n_envs;
+        let (obs_dim, n_info) = (self.shared.obs_dim, self.shared.n_info);
+        if out.obs.len() != n * obs_dim
+            || out.reward.len() != n
+            || out.terminated.len() != n
+            || out.truncated.len() != n
+            || out.info.len() != n * n_info
+            || out.info_mask.len() != n
+            || out.final_obs.len() != n * obs_dim
+        {
+            return Err(Error::invalid("buffers", "step buffers have the wrong sizes"));
+        }
+        let Self { shared, chunks, pool, .. } = self;
+        let shared = &*shared;
+        let StepBuffers { obs, reward, terminated, truncated, info, info_mask, final_obs } = out;
+        match pool {
+            Some(pool) if chunks.len() > 1 => pool.install(|| {
+                chunks
+                    .par_iter_mut()
+                    .zip(actions.par_chunks(LANES * W))
+                    .zip(obs.par_chunks_mut(LANES * obs_dim))
+                    .zip(reward.par_chunks_mut(LANES))
+                    .zip(terminated.par_chunks_mut(LANES))
+                    .zip(truncated.par_chunks_mut(LANES))
+                    .zip(info.par_chunks_mut(LANES * n_info))
+                    .zip(info_mask.par_chunks_mut(LANES))
+                    .zip(final_obs.par_chunks_mut(LANES * obs_dim))
+                    .with_min_len(4)
+                    .for_each_init(SynthScratch::default, |scratch, ((((((((c, a), o), r), te), tr), i), m), f)| {
+                        let io = ChunkIo { actions: a, obs: o, reward: r, terminated: te, truncated: tr, info: i, info_mask: m, final_obs: f };
+                        c.step(shared, io, scratch)
+                    })
+            }),
+            _ => {
+                let mut scratch = SynthScratch::default();
+                let zipped = chunks
+                    .iter_mut()
+                    .zip(actions.chunks(LANES * W))
+                    .zip(obs.chunks_mut(LANES * obs_dim))
+                    .zip(reward.chunks_mut(LANES))
+                    .zip(terminated.chunks_mut(LANES))
+                    .zip(truncated.chunks_mut(LANES))
+                    .zip(info.chunks_mut(LANES * n_info))
+                    .zip(info_mask.chunks_mut(LANES))
+                    .zip(final_obs.chunks_mut(LANES * obs_dim));
+                for ((((((((c, a), o), r), te), tr), i), m), f) in zipped {
+                    let io = ChunkIo { actions: a, obs: o, reward: r, terminated: te, truncated: tr, info: i, info_mask: m, final_obs: f };
+                    c.step(shared, io, &mut scratch);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A chunk's slices of the step's inputs and outputs (see [`StepBuffers`]).
+struct ChunkIo<'a> {
+    actions: &'a [f32],
+    obs: &'a mut [f32],
+    reward: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    info: &'a mut [f64],
+    info_mask: &'a mut [bool],
+    final_obs: &'a mut [f32],
+}
+
+impl<const W: usize, const S: usize> Chunk<W, S> {
+    /// Start a new episode in `lane`.
+    fn reset_lane(&mut self, shared: &Shared<W, S>, lane: usize, seed: Option<u64>, scratch: &mut SynthScratch) {
+        let slot = &mut self.slots[lane];
+        if let Some(s) = seed {
+            slot.rng = rng_from_seed(s);
+        }
+        slot.episode_rng = slot.rng.clone();
+        Self::draw_episode(shared, slot, scratch);
+        slot.physics_steps = 0;
+        slot.steps = 0;
+        slot.episode_return = 0.0;
+        slot.reward_terms = [0.0; 4];
+        slot.pending_reset = false;
+        slot.ended = false;
+        slot.started = true;
+        let road: [f64; W] = slot.road.under_wheels(slot.front_start, shared.wheelbase);
+        let rest = shared.car.equilibrium_on(&road);
+        for k in 0..S {
+            self.state[k].set_lane(lane, rest[k]);
+        }
+        for w in 0..W {
+            self.coefficient[w].set_lane(lane, shared.damper.c_min[w]);
+        }
+        self.accumulator.clear_lane(lane);
+    }
+
+    /// The episode's random draws, in a fixed order: speed, road class, road profile.
+    fn draw_episode(shared: &Shared<W, S>, slot: &mut Slot, scratch: &mut SynthScratch) {
+        let config = &shared.config;
+        let (lo, hi) = config.speed_range;
+        slot.speed = if hi > lo { uniform_range(&mut slot.rng, lo, hi) } else { lo };
+        slot.gd_n0 = match &config.road {
+            RoadChoice::Iso { gd_n0_choices, .. } if !gd_n0_choices.is_empty() => {
+                gd_n0_choices[uniform_index(&mut slot.rng, gd_n0_choices.len())]
+            }
+            _ => shared.reference_gd_n0,
+        };
+        let scale = if shared.reference_gd_n0 > 0.0 { (slot.gd_n0 / shared.reference_gd_n0).sqrt() } else { 1.0 };
+        shared.generator.realise_into(&mut slot.rng, scratch, scale, &mut slot.road);
+        slot.front_start = slot.road.front_start(shared.wheelbase);
+    }
+
+    /// Write the observation of `lane`; `end` is the evaluation at the end of the last step
+    /// (None right after a reset, when it is computed here).
+    fn write_observation(&self, shared: &Shared<W, S>, lane: usize, end: Option<&Outputs<L, W>>, row: &mut [f32]) {
+        let state: [f64; S] = std::array::from_fn(|k| self.state[k].lane(lane));
+        let coefficient: [f64; W] = std::array::from_fn(|w| self.coefficient[w].lane(lane));
+        let slot = &self.slots[lane];
+        let t = slot.physics_steps as f64 * shared.physics_dt;
+        let road: [f64; W] = slot.road.under_wheels(slot.front_start + slot.speed * t, shared.wheelbase);
+        let out = match end {
+            Some(o) => lane_outputs(o, lane),
+            None => shared.car.eval(&state, &coefficient, &road).1,
+        };
+        let mut k = 0;
+        for w in 0..W {
+            let kin = &out.kinematics;
+            for value in [kin.body_velocity[w], kin.stroke_velocity[w], kin.stroke[w], kin.wheel_velocity[w], out.body_acc[w]] {
+                row[k] = value as f32;
+                k += 1;
+            }
+        }
+        for w in 0..W {
+            row[k] = shared.damper.normalised(w, coefficient[w]) as f32;
+            k += 1;
+        }
+        if shared.config.observation_mode == ObservationMode::Full {
+            for value in state {
+                row[k] = value as f32;
+                k += 1;
+            }
+            for w in 0..W {
+                row[k] = (out.kinematics.wheel_displacement[w] - road[w]) as f32;
+                k += 1;
+            }
+        }
+        if !row.iter().all(|v| v.is_finite()) {
+            row.fill(0.0);
+        }
+    }
+
+    /// Write the per-episode values of `lane` into `row`.
+    fn write_info(&self, shared: &Shared<W, S>, lane: usize, row: &mut [f64]) {
+        let slot = &self.slots[lane];
+        let mut values: Vec<f64> = self.accumulator.summary(lane, &shared.metrics).to_pairs().into_iter().map(|p| p.1).collect();
+        for (term, value) in slot.reward_terms.iter().enumerate() {
+            if term == 1 && W == 1 {
+                continue;
+            }
+            values.push(*value);
+        }
+        values.extend([slot.episode_return, slot.steps as f64, slot.speed * 3.6, slot.gd_n0]);
+        for (r, v) in row.iter_mut().zip(values) {
+            *r = if v.is_finite() { v } else { f64::NAN };
+        }
+    }
+
+    /// One control step of the whole chunk.
+    fn step(&mut self, shared: &Shared<W, S>, io: ChunkIo<'_>, scratch: &mut SynthScratch) {
+        let ChunkIo { actions, obs, reward, terminated, truncated, info, info_mask, final_obs } = io;
+        let config = &shared.config;
+        let active = self.slots.len();
+        let (obs_dim, n_info) = (shared.obs_dim, shared.n_info);
+        let dt = shared.physics_dt;
+        let substeps = config.substeps;
+
+        // Commands, clipped to what the damper can do.
+        let mut command = [L::splat(0.0); W];
+        for lane in 0..active {
+            for w in 0..W {
+                let a = actions[lane * W + w] as f64;
+                let (lo, hi) = (shared.damper.c_min[w], shared.damper.c_max[w]);
+                let c = if config.normalize_actions { lo + (a + 1.0) * 0.5 * (hi - lo) } else { a };
+                command[w].set_lane(lane, c);
+            }
+        }
+        let command = shared.damper.clip(&command);
+
+        // Road heights under the tyres at every stage time of the control step.
+        let half_dt = 0.5 * dt;
+        for lane in 0..active {
+            let slot = &self.slots[lane];
+            let t0 = slot.physics_steps as f64 * dt;
+            for (k, sample) in self.road_buffer.iter_mut().enumerate() {
+                let front = slot.front_start + slot.speed * (t0 + k as f64 * half_dt);
+                let heights: [f64; W] = slot.road.under_wheels(front, shared.wheelbase);
+                for w in 0..W {
+                    sample[w].set_lane(lane, heights[w]);
+                }
+            }
+        }
+
+        // Integrate.
+        let zero = L::splat(0.0);
+        let mut terms = [zero; 4];
+        let mut held = self.coefficient;
+        for sub in 0..substeps {
+            held = shared.damper.respond(&mut self.coefficient, &command);
+            let road0 = self.road_buffer[2 * sub];
+            let (k1, out) = shared.car.eval(&self.state, &held, &road0);
+            let weighted = self.accumulator.push(&shared.metrics, &out, self.state[0], pitch_of(&self.state));
+            terms[0] += weighted * weighted;
+            terms[1] += out.pitch_acc * out.pitch_acc;
+            for w in 0..W {
+                let ratio = out.tire_force[w] * shared.metrics.inv_static_load[w];
+                terms[2] += ratio * ratio;
+                let stroke = out.kinematics.stroke[w];
+                terms[3] += stroke * stroke * shared.inv_travel_sq;
+            }
+            let buffer = &self.road_buffer;
+            self.state = rk4_step(&self.state, &k1, dt, |s, stage| {
+                let road = match stage {
+                    StageTime::Mid => &buffer[2 * sub + 1],
+                    StageTime::End => &buffer[2 * sub + 2],
+                };
+                shared.car.derivative(s, &held, road)
+            });
+        }
+        let (_, end) = shared.car.eval(&self.state, &held, &self.road_buffer[2 * substeps]);
+
+        let inv_substeps = 1.0 / substeps as f64;
+        let mut lanes_to_reset = [false; LANES];
+        for lane in 0..active {
+            let slot = &mut self.slots[lane];
+            if slot.pending_reset {
+                lanes_to_reset[lane] = true;
+                continue;
+            }
+            slot.physics_steps += substeps as u64;
+            slot.steps += 1;
+            let finite = (0..S).all(|k| self.state[k].lane(lane).is_finite());
+            let mut r = 0.0;
+            for (term, weight) in shared.weights.iter().enumerate() {
+                let value = -weight * terms[term].lane(lane) * inv_substeps;
+                if value.is_finite() {
+                    slot.reward_terms[term] += value;
+                }
+                r += value;
+            }
+            if !(finite && r.is_finite()) {
+                r = NON_FINITE_PENALTY;
+            }
+            slot.episode_return += r;
+            reward[lane] = r;
+            terminated[lane] = !finite;
+            truncated[lane] = finite && slot.steps >= config.episode_steps;
+            info_mask[lane] = false;
+            let done = terminated[lane] || truncated[lane];
+            let row = &mut obs[lane * obs_dim..(lane + 1) * obs_dim];
+            self.write_observation(shared, lane, Some(&end), row);
+            if done {
+                self.write_info(shared, lane, &mut info[lane * n_info..(lane + 1) * n_info]);
+                info_mask[lane] = true;
+                let slot = &mut self.slots[lane];
+                match config.autoreset {
+                    AutoresetMode::NextStep => slot.pending_reset = true,
+                    AutoresetMode::Disabled => slot.ended = true,
+                    AutoresetMode::SameStep => {
+                        final_obs[lane * obs_dim..(lane + 1) * obs_dim].copy_from_slice(row);
+                        lanes_to_reset[lane] = true;
+                    }
+                }
+            }
+            if !finite {
+                // Keep the lane's arithmetic finite until its reset.
+                for k in 0..S {
+                    self.state[k].set_lane(lane, 0.0);
+                }
+            }
+        }
+        for lane in 0..active {
+            if !lanes_to_reset[lane] {
+                continue;
+            }
+            let next_step = self.slots[lane].pending_reset;
+            self.reset_lane(shared, lane, None, scratch);
+            self.write_observation(shared, lane, None, &mut obs[lane * obs_dim..(lane + 1) * obs_dim]);
+            if next_step {
+                // NEXT_STEP: this step only reset the sub-environment.
+                reward[lane] = 0.0;
+                terminated[lane] = false;
+                truncated[lane] = false;
+                info_mask[lane] = false;
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn pitch_of<const S: usize>(state: &[L; S]) -> L {
+    if S == 8 { state[2] } else { L::splat(0.0) }
+}
+
+/// The outputs of one lane as scalars.
+fn lane_outputs<const W: usize>(o: &Outputs<L, W>, lane: usize) -> Outputs<f64, W> {
+    let pick = |a: &[L; W]| -> [f64; W] { std::array::from_fn(|w| a[w].lane(lane)) };
+    let k = &o.kinematics;
+    Outputs {
+        kinematics: crate::model::Kinematics {
+            body_velocity: pick(&k.body_velocity),
+            stroke_velocity: pick(&k.stroke_velocity),
+            stroke: pick(&k.stroke),
+            wheel_velocity: pick(&k.wheel_velocity),
+            wheel_displacement: pick(&k.wheel_displacement),
+        },
+        heave_acc: o.heave_acc.lane(lane),
+        pitch_acc: o.pitch_acc.lane(lane),
+        body_acc: pick(&o.body_acc),
+        wheel_acc: pick(&o.wheel_acc),
+        damper_force: pick(&o.damper_force),
+        tire_force: pick(&o.tire_force),
+        bump_stop_force: pick(&o.bump_stop_force),
+    }
+}
+
+/// An engine of either model.
+#[derive(Debug)]
+pub enum AnyEngine {
+    /// Quarter car.
+    Quarter(Engine<1, 4>),
+    /// Half car.
+    Half(Engine<2, 8>),
+}
+
+macro_rules! dispatch {
+    ($self:expr, $e:ident => $body:expr) => {
+        match $self {
+            AnyEngine::Quarter($e) => $body,
+            AnyEngine::Half($e) => $body,
+        }
+    };
+}
+
+impl AnyEngine {
+    /// Build the engine for `config.params.model`.
+    pub fn new(config: EnvConfig, n_envs: usize, num_threads: usize, entropy: u64) -> Result<Self> {
+        Ok(match config.params.model {
+            ModelKind::Quarter => Self::Quarter(Engine::new(config, n_envs, num_threads, entropy)?),
+            ModelKind::Half => Self::Half(Engine::new(config, n_envs, num_threads, entropy)?),
+        })
+    }
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        dispatch!(self, e => e.config())
+    }
+    /// Number of sub-environments.
+    pub fn n_envs(&self) -> usize {
+        dispatch!(self, e => e.n_envs())
+    }
+    /// Worker threads.
+    pub fn num_threads(&self) -> usize {
+        dispatch!(self, e => e.num_threads())
+    }
+    /// See [`Engine::reset`].
+    pub fn reset(&mut self, seeds: Seeds<'_>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
+        dispatch!(self, e => e.reset(seeds, mask, obs))
+    }
+    /// See [`Engine::step`].
+    pub fn step(&mut self, actions: &[f32], out: StepBuffers<'_>) -> Result<()> {
+        dispatch!(self, e => e.step(actions, out))
+    }
+    /// See [`Engine::check_actions`].
+    pub fn check_actions(&self, actions: &[f32]) -> Result<()> {
+        dispatch!(self, e => e.check_actions(actions))
+    }
+    /// Physical state of sub-environment `i`.
+    pub fn state(&self, i: usize) -> Vec<f64> {
+        dispatch!(self, e => e.state(i).to_vec())
+    }
+}
