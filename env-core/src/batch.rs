@@ -71,7 +71,10 @@ impl ObservationMode {
         match name {
             "sensors" => Ok(Self::Sensors),
             "full" => Ok(Self::Full),
-            other => Err(Error::invalid("observation_mode", format!("must be \"sensors\" or \"full\", got {other:?}"))),
+            other => Err(Error::invalid(
+                "observation_mode",
+                format!("must be \"sensors\" or \"full\", got {other:?}"),
+            )),
         }
     }
 }
@@ -96,13 +99,25 @@ impl RewardWeights {
     /// Names of the terms, in order.
     pub const NAMES: [&'static str; 4] = ["heave", "pitch", "tyre", "travel"];
 
-    /// Defaults: each term scaled so that the passive car on the default road (class C at
-    /// 60 km/h) scores about -0.4 (heave), -0.2 (pitch), -0.3 (tyre) and -0.1 (travel) per step,
-    /// i.e. about -1 per step in all, and any other policy reads as a fraction of passive.
+    /// Defaults, calibrated on the passive car over the default road (class C, 60 km/h, 64
+    /// seeds; `cargo run --release --example calibrate_reward`) so that its terms per step are
+    /// about heave -0.4, pitch -0.2, tyre -0.3, travel -0.1 for the half car (-0.98 in all) and
+    /// heave -0.43, tyre -0.28, travel -0.1 for the quarter car: comfort and road holding weigh
+    /// about equally, and a policy's return reads as a fraction of the passive car's.
     pub fn defaults(model: ModelKind) -> Self {
         match model {
-            ModelKind::Half => Self { heave: 2.0, pitch: 0.5, tyre: 8.0, travel: 5.0 },
-            ModelKind::Quarter => Self { heave: 1.0, pitch: 0.0, tyre: 8.0, travel: 5.0 },
+            ModelKind::Half => Self {
+                heave: 1.0,
+                pitch: 0.5,
+                tyre: 5.0,
+                travel: 4.0,
+            },
+            ModelKind::Quarter => Self {
+                heave: 0.6,
+                pitch: 0.0,
+                tyre: 10.0,
+                travel: 8.0,
+            },
         }
     }
 
@@ -114,7 +129,10 @@ impl RewardWeights {
     pub fn validate(&self) -> Result<()> {
         for (name, w) in Self::NAMES.iter().zip(self.as_array()) {
             if !(w.is_finite() && w >= 0.0) {
-                return Err(Error::invalid(format!("reward_weights[{name:?}]"), format!("must be a finite number >= 0, got {w}")));
+                return Err(Error::invalid(
+                    format!("reward_weights[{name:?}]"),
+                    format!("must be a finite number >= 0, got {w}"),
+                ));
             }
         }
         Ok(())
@@ -195,7 +213,13 @@ impl EnvConfig {
     pub fn observation_names(&self) -> Vec<String> {
         let mut names = Vec::new();
         for suffix in self.wheel_suffixes() {
-            for signal in ["body_velocity", "stroke_velocity", "stroke", "wheel_velocity", "body_acc"] {
+            for signal in [
+                "body_velocity",
+                "stroke_velocity",
+                "stroke",
+                "wheel_velocity",
+                "body_acc",
+            ] {
                 names.push(format!("{signal}{suffix}"));
             }
         }
@@ -218,7 +242,12 @@ impl EnvConfig {
     /// Length of the observation vector.
     pub fn obs_dim(&self) -> usize {
         let w = self.n_dampers();
-        6 * w + if self.observation_mode == ObservationMode::Full { self.params.model.state_len() + w } else { 0 }
+        6 * w
+            + if self.observation_mode == ObservationMode::Full {
+                self.params.model.state_len() + w
+            } else {
+                0
+            }
     }
 
     /// Names of the per-episode values reported when an episode ends.
@@ -233,7 +262,15 @@ impl EnvConfig {
             }
             names.push(format!("reward_{term}"));
         }
-        names.extend(["episode_return", "episode_length", "speed_kmh", "road_gd_n0"].map(String::from));
+        names.extend(
+            [
+                "episode_return",
+                "episode_length",
+                "speed_kmh",
+                "road_gd_n0",
+            ]
+            .map(String::from),
+        );
         names
     }
 
@@ -243,16 +280,26 @@ impl EnvConfig {
         self.options.validate()?;
         crate::error::require_positive("control_dt", self.control_dt)?;
         if self.substeps == 0 || self.substeps > 100_000 {
-            return Err(Error::invalid("physics_dt", "control_dt must be a whole multiple (1 to 100000) of physics_dt"));
+            return Err(Error::invalid(
+                "physics_dt",
+                "control_dt must be a whole multiple (1 to 100000) of physics_dt",
+            ));
         }
         if self.episode_steps == 0 {
-            return Err(Error::invalid("episode_duration", "must last at least one control step"));
+            return Err(Error::invalid(
+                "episode_duration",
+                "must last at least one control step",
+            ));
         }
         let (lo, hi) = self.speed_range;
         if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
             return Err(Error::invalid(
                 "speed_kmh_range",
-                format!("must be two speeds 0 < low <= high, got ({}, {}) km/h", lo * 3.6, hi * 3.6),
+                format!(
+                    "must be two speeds 0 < low <= high, got ({}, {}) km/h",
+                    lo * 3.6,
+                    hi * 3.6
+                ),
             ));
         }
         Damper::<1>::new([0.0], [1.0], self.damper_tau, self.physics_dt())?;
@@ -269,7 +316,13 @@ impl EnvConfig {
         match &self.road {
             RoadChoice::Flat => RoadSpec::Flat,
             RoadChoice::Bump(b) => RoadSpec::Bump(*b),
-            RoadChoice::Iso { psd, dx, length, .. } => RoadSpec::Iso8608 { psd: *psd, dx: *dx, length: *length },
+            RoadChoice::Iso {
+                psd, dx, length, ..
+            } => RoadSpec::Iso8608 {
+                psd: *psd,
+                dx: *dx,
+                length: *length,
+            },
         }
     }
 }
@@ -362,7 +415,12 @@ pub struct Engine<const W: usize, const S: usize> {
 pub fn entropy_seed() -> u64 {
     use std::hash::{BuildHasher, Hasher};
     let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-    h.write_u128(std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0));
+    h.write_u128(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0),
+    );
     h.finish()
 }
 
@@ -372,10 +430,16 @@ impl<const W: usize, const S: usize> Engine<W, S> {
     pub fn new(config: EnvConfig, n_envs: usize, num_threads: usize, entropy: u64) -> Result<Self> {
         config.validate()?;
         if n_envs == 0 || n_envs > 1 << 24 {
-            return Err(Error::invalid("num_envs", format!("must be between 1 and 16777216, got {n_envs}")));
+            return Err(Error::invalid(
+                "num_envs",
+                format!("must be between 1 and 16777216, got {n_envs}"),
+            ));
         }
         if num_threads == 0 || num_threads > 1024 {
-            return Err(Error::invalid("num_threads", format!("must be between 1 and 1024, got {num_threads}")));
+            return Err(Error::invalid(
+                "num_threads",
+                format!("must be between 1 and 1024, got {num_threads}"),
+            ));
         }
         let car = Vehicle::<W, S>::new(&config.params, config.options)?;
         let physics_dt = config.physics_dt();
@@ -405,7 +469,11 @@ impl<const W: usize, const S: usize> Engine<W, S> {
             obs_dim: config.obs_dim(),
             n_info: config.info_names().len(),
             weights: config.reward_weights.as_array(),
-            inv_travel_sq: if travel.is_finite() { 1.0 / (travel * travel) } else { 0.0 },
+            inv_travel_sq: if travel.is_finite() {
+                1.0 / (travel * travel)
+            } else {
+                0.0
+            },
             car,
             damper,
             generator,
@@ -451,12 +519,20 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(num_threads)
                     .build()
-                    .map_err(|e| Error::invalid("num_threads", format!("cannot start the thread pool: {e}")))?,
+                    .map_err(|e| {
+                        Error::invalid("num_threads", format!("cannot start the thread pool: {e}"))
+                    })?,
             )
         } else {
             None
         };
-        Ok(Self { shared, chunks, n_envs, pool, num_threads })
+        Ok(Self {
+            shared,
+            chunks,
+            n_envs,
+            pool,
+            num_threads,
+        })
     }
 
     /// Number of sub-environments.
@@ -480,55 +556,85 @@ impl<const W: usize, const S: usize> Engine<W, S> {
 
     /// Whether every sub-environment has been reset at least once.
     pub fn all_started(&self) -> bool {
-        self.chunks.iter().all(|c| c.slots.iter().all(|s| s.started))
+        self.chunks
+            .iter()
+            .all(|c| c.slots.iter().all(|s| s.started))
     }
 
     /// Reset the sub-environments selected by `mask` (all if `None`) and write their first
     /// observations into the matching rows of `obs` (N x obs_dim).
-    pub fn reset(&mut self, seeds: Seeds<'_>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
+    pub fn reset(
+        &mut self,
+        seeds: Seeds<'_>,
+        mask: Option<&[bool]>,
+        obs: &mut [f32],
+    ) -> Result<()> {
         let n = self.n_envs;
         if let Seeds::PerEnv(s) = seeds {
             if s.len() != n {
-                return Err(Error::invalid("seed", format!("needs one seed per sub-environment ({n}), got {}", s.len())));
+                return Err(Error::invalid(
+                    "seed",
+                    format!("needs one seed per sub-environment ({n}), got {}", s.len()),
+                ));
             }
         }
         if let Some(m) = mask {
             if m.len() != n {
-                return Err(Error::invalid("reset_mask", format!("must have {n} entries, got {}", m.len())));
+                return Err(Error::invalid(
+                    "reset_mask",
+                    format!("must have {n} entries, got {}", m.len()),
+                ));
             }
         }
         if obs.len() != n * self.shared.obs_dim {
             return Err(Error::invalid("obs", "buffer has the wrong size"));
         }
-        let Self { shared, chunks, pool, .. } = self;
+        let Self {
+            shared,
+            chunks,
+            pool,
+            ..
+        } = self;
         let shared = &*shared;
         let obs_dim = shared.obs_dim;
-        let work = |c: usize, chunk: &mut Chunk<W, S>, obs: &mut [f32], scratch: &mut SynthScratch| {
-            for lane in 0..chunk.slots.len() {
-                let i = c * LANES + lane;
-                if mask.is_some_and(|m| !m[i]) {
-                    continue;
+        let work =
+            |c: usize, chunk: &mut Chunk<W, S>, obs: &mut [f32], scratch: &mut SynthScratch| {
+                for lane in 0..chunk.slots.len() {
+                    let i = c * LANES + lane;
+                    if mask.is_some_and(|m| !m[i]) {
+                        continue;
+                    }
+                    let seed = match seeds {
+                        Seeds::Continue => None,
+                        Seeds::Base(b) => Some(b.wrapping_add(i as u64)),
+                        Seeds::PerEnv(s) => Some(s[i]),
+                    };
+                    chunk.reset_lane(shared, lane, seed, scratch);
+                    chunk.write_observation(
+                        shared,
+                        lane,
+                        None,
+                        &mut obs[lane * obs_dim..(lane + 1) * obs_dim],
+                    );
                 }
-                let seed = match seeds {
-                    Seeds::Continue => None,
-                    Seeds::Base(b) => Some(b.wrapping_add(i as u64)),
-                    Seeds::PerEnv(s) => Some(s[i]),
-                };
-                chunk.reset_lane(shared, lane, seed, scratch);
-                chunk.write_observation(shared, lane, None, &mut obs[lane * obs_dim..(lane + 1) * obs_dim]);
-            }
-        };
+            };
         match pool {
             Some(pool) if chunks.len() > 1 => pool.install(|| {
                 chunks
                     .par_iter_mut()
                     .zip(obs.par_chunks_mut(LANES * obs_dim))
                     .enumerate()
-                    .for_each_init(SynthScratch::default, |scratch, (c, (chunk, obs))| work(c, chunk, obs, scratch))
+                    .for_each_init(SynthScratch::default, |scratch, (c, (chunk, obs))| {
+                        work(c, chunk, obs, scratch)
+                    })
             }),
             _ => {
                 let mut scratch = SynthScratch::default();
-                for (c, (chunk, obs)) in chunks.iter_mut().zip(obs.chunks_mut(LANES * obs_dim)).enumerate() {
+                for (c, (chunk, obs)) in chunks
+                    .iter_mut()
+                    .zip(obs.chunks_mut(LANES * obs_dim))
+                    .enumerate()
+                {
                     work(c, chunk, obs, &mut scratch);
                 }
             }
@@ -542,13 +648,22 @@ impl<const W: usize, const S: usize> Engine<W, S> {
         if actions.len() != expected {
             return Err(Error::invalid(
                 "action",
-                format!("must hold {} x {W} values, got {}", self.n_envs, actions.len()),
+                format!(
+                    "must hold {} x {W} values, got {}",
+                    self.n_envs,
+                    actions.len()
+                ),
             ));
         }
         if let Some(k) = actions.iter().position(|a| !a.is_finite()) {
             return Err(Error::invalid(
                 "action",
-                format!("must be finite, got {} for sub-environment {} damper {}", actions[k], k / W, k % W),
+                format!(
+                    "must be finite, got {} for sub-environment {} damper {}",
+                    actions[k],
+                    k / W,
+                    k % W
+                ),
             ));
         }
         if !self.all_started() {
@@ -556,7 +671,10 @@ impl<const W: usize, const S: usize> Engine<W, S> {
         }
         if self.shared.config.autoreset == AutoresetMode::Disabled {
             if self.chunks.iter().any(|c| c.slots.iter().any(|s| s.ended)) {
-                return Err(Error::invalid("action", "the episode has ended; call reset() before step()"));
+                return Err(Error::invalid(
+                    "action",
+                    "the episode has ended; call reset() before step()",
+                ));
             }
         }
         Ok(())
@@ -576,11 +694,27 @@ impl<const W: usize, const S: usize> Engine<W, S> {
             || out.info_mask.len() != n
             || out.final_obs.len() != n * obs_dim
         {
-            return Err(Error::invalid("buffers", "step buffers have the wrong sizes"));
+            return Err(Error::invalid(
+                "buffers",
+                "step buffers have the wrong sizes",
+            ));
         }
-        let Self { shared, chunks, pool, .. } = self;
+        let Self {
+            shared,
+            chunks,
+            pool,
+            ..
+        } = self;
         let shared = &*shared;
-        let StepBuffers { obs, reward, terminated, truncated, info, info_mask, final_obs } = out;
+        let StepBuffers {
+            obs,
+            reward,
+            terminated,
+            truncated,
+            info,
+            info_mask,
+            final_obs,
+        } = out;
         match pool {
             Some(pool) if chunks.len() > 1 => pool.install(|| {
                 chunks
@@ -594,10 +728,22 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     .zip(info_mask.par_chunks_mut(LANES))
                     .zip(final_obs.par_chunks_mut(LANES * obs_dim))
                     .with_min_len(4)
-                    .for_each_init(SynthScratch::default, |scratch, ((((((((c, a), o), r), te), tr), i), m), f)| {
-                        let io = ChunkIo { actions: a, obs: o, reward: r, terminated: te, truncated: tr, info: i, info_mask: m, final_obs: f };
-                        c.step(shared, io, scratch)
-                    })
+                    .for_each_init(
+                        SynthScratch::default,
+                        |scratch, ((((((((c, a), o), r), te), tr), i), m), f)| {
+                            let io = ChunkIo {
+                                actions: a,
+                                obs: o,
+                                reward: r,
+                                terminated: te,
+                                truncated: tr,
+                                info: i,
+                                info_mask: m,
+                                final_obs: f,
+                            };
+                            c.step(shared, io, scratch)
+                        },
+                    )
             }),
             _ => {
                 let mut scratch = SynthScratch::default();
@@ -612,7 +758,16 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     .zip(info_mask.chunks_mut(LANES))
                     .zip(final_obs.chunks_mut(LANES * obs_dim));
                 for ((((((((c, a), o), r), te), tr), i), m), f) in zipped {
-                    let io = ChunkIo { actions: a, obs: o, reward: r, terminated: te, truncated: tr, info: i, info_mask: m, final_obs: f };
+                    let io = ChunkIo {
+                        actions: a,
+                        obs: o,
+                        reward: r,
+                        terminated: te,
+                        truncated: tr,
+                        info: i,
+                        info_mask: m,
+                        final_obs: f,
+                    };
                     c.step(shared, io, &mut scratch);
                 }
             }
@@ -635,7 +790,13 @@ struct ChunkIo<'a> {
 
 impl<const W: usize, const S: usize> Chunk<W, S> {
     /// Start a new episode in `lane`.
-    fn reset_lane(&mut self, shared: &Shared<W, S>, lane: usize, seed: Option<u64>, scratch: &mut SynthScratch) {
+    fn reset_lane(
+        &mut self,
+        shared: &Shared<W, S>,
+        lane: usize,
+        seed: Option<u64>,
+        scratch: &mut SynthScratch,
+    ) {
         let slot = &mut self.slots[lane];
         if let Some(s) = seed {
             slot.rng = rng_from_seed(s);
@@ -664,26 +825,44 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
     fn draw_episode(shared: &Shared<W, S>, slot: &mut Slot, scratch: &mut SynthScratch) {
         let config = &shared.config;
         let (lo, hi) = config.speed_range;
-        slot.speed = if hi > lo { uniform_range(&mut slot.rng, lo, hi) } else { lo };
+        slot.speed = if hi > lo {
+            uniform_range(&mut slot.rng, lo, hi)
+        } else {
+            lo
+        };
         slot.gd_n0 = match &config.road {
             RoadChoice::Iso { gd_n0_choices, .. } if !gd_n0_choices.is_empty() => {
                 gd_n0_choices[uniform_index(&mut slot.rng, gd_n0_choices.len())]
             }
             _ => shared.reference_gd_n0,
         };
-        let scale = if shared.reference_gd_n0 > 0.0 { (slot.gd_n0 / shared.reference_gd_n0).sqrt() } else { 1.0 };
-        shared.generator.realise_into(&mut slot.rng, scratch, scale, &mut slot.road);
+        let scale = if shared.reference_gd_n0 > 0.0 {
+            (slot.gd_n0 / shared.reference_gd_n0).sqrt()
+        } else {
+            1.0
+        };
+        shared
+            .generator
+            .realise_into(&mut slot.rng, scratch, scale, &mut slot.road);
         slot.front_start = slot.road.front_start(shared.wheelbase);
     }
 
     /// Write the observation of `lane`; `end` is the evaluation at the end of the last step
     /// (None right after a reset, when it is computed here).
-    fn write_observation(&self, shared: &Shared<W, S>, lane: usize, end: Option<&Outputs<L, W>>, row: &mut [f32]) {
+    fn write_observation(
+        &self,
+        shared: &Shared<W, S>,
+        lane: usize,
+        end: Option<&Outputs<L, W>>,
+        row: &mut [f32],
+    ) {
         let state: [f64; S] = std::array::from_fn(|k| self.state[k].lane(lane));
         let coefficient: [f64; W] = std::array::from_fn(|w| self.coefficient[w].lane(lane));
         let slot = &self.slots[lane];
         let t = slot.physics_steps as f64 * shared.physics_dt;
-        let road: [f64; W] = slot.road.under_wheels(slot.front_start + slot.speed * t, shared.wheelbase);
+        let road: [f64; W] = slot
+            .road
+            .under_wheels(slot.front_start + slot.speed * t, shared.wheelbase);
         let out = match end {
             Some(o) => lane_outputs(o, lane),
             None => shared.car.eval(&state, &coefficient, &road).1,
@@ -691,7 +870,13 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let mut k = 0;
         for w in 0..W {
             let kin = &out.kinematics;
-            for value in [kin.body_velocity[w], kin.stroke_velocity[w], kin.stroke[w], kin.wheel_velocity[w], out.body_acc[w]] {
+            for value in [
+                kin.body_velocity[w],
+                kin.stroke_velocity[w],
+                kin.stroke[w],
+                kin.wheel_velocity[w],
+                out.body_acc[w],
+            ] {
                 row[k] = value as f32;
                 k += 1;
             }
@@ -718,14 +903,25 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
     /// Write the per-episode values of `lane` into `row`.
     fn write_info(&self, shared: &Shared<W, S>, lane: usize, row: &mut [f64]) {
         let slot = &self.slots[lane];
-        let mut values: Vec<f64> = self.accumulator.summary(lane, &shared.metrics).to_pairs().into_iter().map(|p| p.1).collect();
+        let mut values: Vec<f64> = self
+            .accumulator
+            .summary(lane, &shared.metrics)
+            .to_pairs()
+            .into_iter()
+            .map(|p| p.1)
+            .collect();
         for (term, value) in slot.reward_terms.iter().enumerate() {
             if term == 1 && W == 1 {
                 continue;
             }
             values.push(*value);
         }
-        values.extend([slot.episode_return, slot.steps as f64, slot.speed * 3.6, slot.gd_n0]);
+        values.extend([
+            slot.episode_return,
+            slot.steps as f64,
+            slot.speed * 3.6,
+            slot.gd_n0,
+        ]);
         for (r, v) in row.iter_mut().zip(values) {
             *r = if v.is_finite() { v } else { f64::NAN };
         }
@@ -733,7 +929,16 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
 
     /// One control step of the whole chunk.
     fn step(&mut self, shared: &Shared<W, S>, io: ChunkIo<'_>, scratch: &mut SynthScratch) {
-        let ChunkIo { actions, obs, reward, terminated, truncated, info, info_mask, final_obs } = io;
+        let ChunkIo {
+            actions,
+            obs,
+            reward,
+            terminated,
+            truncated,
+            info,
+            info_mask,
+            final_obs,
+        } = io;
         let config = &shared.config;
         let active = self.slots.len();
         let (obs_dim, n_info) = (shared.obs_dim, shared.n_info);
@@ -746,7 +951,11 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             for w in 0..W {
                 let a = actions[lane * W + w] as f64;
                 let (lo, hi) = (shared.damper.c_min[w], shared.damper.c_max[w]);
-                let c = if config.normalize_actions { lo + (a + 1.0) * 0.5 * (hi - lo) } else { a };
+                let c = if config.normalize_actions {
+                    lo + (a + 1.0) * 0.5 * (hi - lo)
+                } else {
+                    a
+                };
                 command[w].set_lane(lane, c);
             }
         }
@@ -774,7 +983,9 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             held = shared.damper.respond(&mut self.coefficient, &command);
             let road0 = self.road_buffer[2 * sub];
             let (k1, out) = shared.car.eval(&self.state, &held, &road0);
-            let weighted = self.accumulator.push(&shared.metrics, &out, self.state[0], pitch_of(&self.state));
+            let weighted =
+                self.accumulator
+                    .push(&shared.metrics, &out, self.state[0], pitch_of(&self.state));
             terms[0] += weighted * weighted;
             terms[1] += out.pitch_acc * out.pitch_acc;
             for w in 0..W {
@@ -792,7 +1003,9 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 shared.car.derivative(s, &held, road)
             });
         }
-        let (_, end) = shared.car.eval(&self.state, &held, &self.road_buffer[2 * substeps]);
+        let (_, end) = shared
+            .car
+            .eval(&self.state, &held, &self.road_buffer[2 * substeps]);
 
         let inv_substeps = 1.0 / substeps as f64;
         let mut lanes_to_reset = [false; LANES];
@@ -850,7 +1063,12 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             }
             let next_step = self.slots[lane].pending_reset;
             self.reset_lane(shared, lane, None, scratch);
-            self.write_observation(shared, lane, None, &mut obs[lane * obs_dim..(lane + 1) * obs_dim]);
+            self.write_observation(
+                shared,
+                lane,
+                None,
+                &mut obs[lane * obs_dim..(lane + 1) * obs_dim],
+            );
             if next_step {
                 // NEXT_STEP: this step only reset the sub-environment.
                 reward[lane] = 0.0;
@@ -928,7 +1146,12 @@ impl AnyEngine {
         dispatch!(self, e => e.num_threads())
     }
     /// See [`Engine::reset`].
-    pub fn reset(&mut self, seeds: Seeds<'_>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
+    pub fn reset(
+        &mut self,
+        seeds: Seeds<'_>,
+        mask: Option<&[bool]>,
+        obs: &mut [f32],
+    ) -> Result<()> {
         dispatch!(self, e => e.reset(seeds, mask, obs))
     }
     /// See [`Engine::step`].
@@ -942,5 +1165,244 @@ impl AnyEngine {
     /// Physical state of sub-environment `i`.
     pub fn state(&self, i: usize) -> Vec<f64> {
         dispatch!(self, e => e.state(i).to_vec())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config;
+
+    struct Buffers {
+        obs: Vec<f32>,
+        reward: Vec<f64>,
+        terminated: Vec<bool>,
+        truncated: Vec<bool>,
+        info: Vec<f64>,
+        info_mask: Vec<bool>,
+        final_obs: Vec<f32>,
+    }
+
+    impl Buffers {
+        fn new(config: &EnvConfig, n: usize) -> Self {
+            Self {
+                obs: vec![0.0; n * config.obs_dim()],
+                reward: vec![0.0; n],
+                terminated: vec![false; n],
+                truncated: vec![false; n],
+                info: vec![0.0; n * config.info_names().len()],
+                info_mask: vec![false; n],
+                final_obs: vec![0.0; n * config.obs_dim()],
+            }
+        }
+        fn step(&mut self, engine: &mut AnyEngine, actions: &[f32]) -> Result<()> {
+            engine.step(
+                actions,
+                StepBuffers {
+                    obs: &mut self.obs,
+                    reward: &mut self.reward,
+                    terminated: &mut self.terminated,
+                    truncated: &mut self.truncated,
+                    info: &mut self.info,
+                    info_mask: &mut self.info_mask,
+                    final_obs: &mut self.final_obs,
+                },
+            )
+        }
+    }
+
+    fn settings(extra: Vec<(String, config::Value)>, mode: AutoresetMode) -> EnvConfig {
+        let mut kw = vec![
+            ("episode_duration".to_string(), config::Value::Float(0.3)),
+            (
+                "road_class_choices".to_string(),
+                config::Value::Strs(vec!["B".into(), "D".into()]),
+            ),
+            (
+                "speed_kmh_range".to_string(),
+                config::Value::Floats(vec![40.0, 90.0]),
+            ),
+        ];
+        kw.extend(extra);
+        config::env(ModelKind::Half, kw, mode).unwrap().config
+    }
+
+    /// Actions that depend on the step and the sub-environment index, within and beyond bounds.
+    fn actions(n: usize, step: usize) -> Vec<f32> {
+        (0..2 * n)
+            .map(|k| ((k * 7919 + step * 104_729) % 4000) as f32)
+            .collect()
+    }
+
+    fn rollout(
+        config: &EnvConfig,
+        n: usize,
+        threads: usize,
+        steps: usize,
+    ) -> Vec<(Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>)> {
+        let mut engine = AnyEngine::new(config.clone(), n, threads, 99).unwrap();
+        let mut b = Buffers::new(config, n);
+        engine.reset(Seeds::Base(1000), None, &mut b.obs).unwrap();
+        let mut out = vec![(b.obs.clone(), vec![], vec![], vec![])];
+        for step in 0..steps {
+            b.step(&mut engine, &actions(n, step)).unwrap();
+            out.push((
+                b.obs.clone(),
+                b.reward.clone(),
+                b.terminated.clone(),
+                b.truncated.clone(),
+            ));
+        }
+        out
+    }
+
+    #[test]
+    fn results_do_not_depend_on_threads_or_chunking() {
+        let config = settings(vec![], AutoresetMode::NextStep);
+        let n = 9; // two full chunks and a partial one
+        let one = rollout(&config, n, 1, 70);
+        for threads in [2, 4] {
+            assert_eq!(one, rollout(&config, n, threads, 70), "{threads} threads");
+        }
+        // Sub-environment i of the batch is the single environment seeded 1000 + i.
+        let obs_dim = config.obs_dim();
+        for i in [0, 4, 8] {
+            let mut single = AnyEngine::new(config.clone(), 1, 1, 5).unwrap();
+            let mut b = Buffers::new(&config, 1);
+            single
+                .reset(Seeds::Base(1000 + i as u64), None, &mut b.obs)
+                .unwrap();
+            assert_eq!(b.obs[..], one[0].0[i * obs_dim..(i + 1) * obs_dim]);
+            for step in 0..70 {
+                let a = actions(n, step);
+                b.step(&mut single, &a[2 * i..2 * i + 2]).unwrap();
+                let (obs, reward, terminated, truncated) = &one[step + 1];
+                assert_eq!(
+                    b.obs[..],
+                    obs[i * obs_dim..(i + 1) * obs_dim],
+                    "env {i} step {step}"
+                );
+                assert_eq!(b.reward[0].to_bits(), reward[i].to_bits());
+                assert_eq!(
+                    (b.terminated[0], b.truncated[0]),
+                    (terminated[i], truncated[i])
+                );
+                if b.terminated[0] || b.truncated[0] {
+                    // A single env is reset by its user; NEXT_STEP does the same one step later.
+                    single.reset(Seeds::Continue, None, &mut b.obs).unwrap();
+                    let (next_obs, next_reward, ..) = &one[step + 2];
+                    assert_eq!(b.obs[..], next_obs[i * obs_dim..(i + 1) * obs_dim]);
+                    assert_eq!(next_reward[i], 0.0);
+                    break;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn next_step_autoreset_and_episode_info() {
+        let config = settings(vec![], AutoresetMode::NextStep);
+        let names = config.info_names();
+        let mut engine = AnyEngine::new(config.clone(), 3, 1, 0).unwrap();
+        let mut b = Buffers::new(&config, 3);
+        engine.reset(Seeds::Base(0), None, &mut b.obs).unwrap();
+        for step in 0..30 {
+            b.step(&mut engine, &actions(3, step)).unwrap();
+            assert_eq!(b.truncated.iter().all(|t| *t), step == 29);
+            assert_eq!(b.info_mask.iter().all(|m| *m), step == 29);
+        }
+        let length = names.iter().position(|n| n == "episode_length").unwrap();
+        assert_eq!(b.info[length], 30.0);
+        let ret = names.iter().position(|n| n == "episode_return").unwrap();
+        assert!(b.info[ret] < 0.0);
+        b.step(&mut engine, &actions(3, 30)).unwrap();
+        assert!(b.reward.iter().all(|r| *r == 0.0) && !b.truncated[0] && !b.info_mask[0]);
+        b.step(&mut engine, &actions(3, 31)).unwrap();
+        assert!(b.reward.iter().all(|r| *r < 0.0));
+    }
+
+    #[test]
+    fn same_step_autoreset_reports_the_final_observation() {
+        let next = settings(vec![], AutoresetMode::NextStep);
+        let same = settings(vec![], AutoresetMode::SameStep);
+        let (mut a, mut b) = (
+            AnyEngine::new(next.clone(), 2, 1, 0).unwrap(),
+            AnyEngine::new(same.clone(), 2, 1, 0).unwrap(),
+        );
+        let (mut ba, mut bb) = (Buffers::new(&next, 2), Buffers::new(&same, 2));
+        a.reset(Seeds::Base(3), None, &mut ba.obs).unwrap();
+        b.reset(Seeds::Base(3), None, &mut bb.obs).unwrap();
+        for step in 0..30 {
+            ba.step(&mut a, &actions(2, step)).unwrap();
+            bb.step(&mut b, &actions(2, step)).unwrap();
+        }
+        assert!(bb.truncated[0] && ba.truncated[0]);
+        assert_eq!(bb.final_obs, ba.obs);
+        assert_eq!(bb.reward, ba.reward);
+        ba.step(&mut a, &actions(2, 30)).unwrap();
+        assert_eq!(
+            bb.obs, ba.obs,
+            "SAME_STEP returns at once the observation NEXT_STEP returns a step later"
+        );
+    }
+
+    #[test]
+    fn invalid_actions_change_nothing() {
+        let config = settings(vec![], AutoresetMode::NextStep);
+        let mut engine = AnyEngine::new(config.clone(), 2, 1, 0).unwrap();
+        let mut reference = AnyEngine::new(config.clone(), 2, 1, 0).unwrap();
+        let (mut b, mut r) = (Buffers::new(&config, 2), Buffers::new(&config, 2));
+        assert_eq!(
+            b.step(&mut engine, &actions(2, 0)).unwrap_err().message,
+            "step() called before reset()"
+        );
+        engine.reset(Seeds::Base(8), None, &mut b.obs).unwrap();
+        reference.reset(Seeds::Base(8), None, &mut r.obs).unwrap();
+        for bad in [
+            vec![f32::NAN, 0.0, 0.0, 0.0],
+            vec![0.0, f32::INFINITY, 0.0, 0.0],
+            vec![1000.0; 3],
+        ] {
+            assert_eq!(b.step(&mut engine, &bad).unwrap_err().name, "action");
+        }
+        b.step(&mut engine, &actions(2, 0)).unwrap();
+        r.step(&mut reference, &actions(2, 0)).unwrap();
+        assert_eq!(b.obs, r.obs);
+        assert_eq!(b.reward, r.reward);
+    }
+
+    #[test]
+    fn out_of_range_actions_saturate() {
+        let config = settings(vec![], AutoresetMode::NextStep);
+        let mut high = AnyEngine::new(config.clone(), 1, 1, 0).unwrap();
+        let mut clipped = AnyEngine::new(config.clone(), 1, 1, 0).unwrap();
+        let (mut a, mut b) = (Buffers::new(&config, 1), Buffers::new(&config, 1));
+        high.reset(Seeds::Base(1), None, &mut a.obs).unwrap();
+        clipped.reset(Seeds::Base(1), None, &mut b.obs).unwrap();
+        a.step(&mut high, &[1e9, -5.0]).unwrap();
+        let c_max = config.params.axles[0].c_max as f32;
+        let c_min = config.params.axles[1].c_min as f32;
+        b.step(&mut clipped, &[c_max, c_min]).unwrap();
+        assert_eq!(a.obs, b.obs);
+        // The normalised damping entries read 1 and 0.
+        assert_eq!((a.obs[10], a.obs[11]), (1.0, 0.0));
+    }
+
+    #[test]
+    fn disabled_autoreset_refuses_to_step_an_ended_episode() {
+        let config = settings(vec![], AutoresetMode::Disabled);
+        let mut engine = AnyEngine::new(config.clone(), 1, 1, 0).unwrap();
+        let mut b = Buffers::new(&config, 1);
+        engine.reset(Seeds::Base(0), None, &mut b.obs).unwrap();
+        for step in 0..30 {
+            b.step(&mut engine, &actions(1, step)).unwrap();
+        }
+        assert!(b.truncated[0]);
+        assert!(
+            b.step(&mut engine, &actions(1, 30))
+                .unwrap_err()
+                .message
+                .contains("reset()")
+        );
     }
 }

@@ -402,3 +402,293 @@ mod tests {
         }
     }
 }
+
+/// The environment configuration and the number of worker threads requested.
+#[derive(Clone, Debug)]
+pub struct EnvSettings {
+    /// The configuration.
+    pub config: crate::batch::EnvConfig,
+    /// `num_threads`, if given.
+    pub num_threads: Option<usize>,
+}
+
+/// Default control period (s).
+pub const DEFAULT_CONTROL_DT: f64 = 0.01;
+/// Default physics step (s).
+pub const DEFAULT_PHYSICS_DT: f64 = 0.001;
+/// Default episode duration (s).
+pub const DEFAULT_EPISODE_DURATION: f64 = 10.0;
+
+fn whole_ratio(numerator: f64, denominator: f64) -> Option<usize> {
+    let ratio = numerator / denominator;
+    let rounded = ratio.round();
+    (rounded >= 1.0 && (ratio - rounded).abs() <= 1e-9 * rounded.max(1.0))
+        .then_some(rounded as usize)
+}
+
+/// Build an environment configuration of `model` from the environment keywords (see the
+/// Python envs' documentation). `autoreset` is the default autoreset mode.
+pub fn env(
+    model: ModelKind,
+    entries: Vec<(String, Value)>,
+    autoreset: crate::batch::AutoresetMode,
+) -> Result<EnvSettings> {
+    use crate::batch::{AutoresetMode, EnvConfig, ObservationMode, RewardWeights, RoadChoice};
+    let mut kw = Kwargs::new(entries);
+    let params = vehicle_params(&mut kw, model)?;
+    let options = model_options(&mut kw, true)?;
+
+    let speed = kw.f64("speed_kmh")?;
+    let range = kw.floats("speed_kmh_range")?;
+    let speed_range = match (speed, range) {
+        (Some(_), Some(_)) => {
+            return Err(Error::invalid(
+                "speed_kmh_range",
+                "give speed_kmh or speed_kmh_range, not both",
+            ));
+        }
+        (_, Some(r)) => {
+            if r.len() != 2 {
+                return Err(Error::invalid(
+                    "speed_kmh_range",
+                    format!("must be (low, high) in km/h, got {} values", r.len()),
+                ));
+            }
+            (r[0] / 3.6, r[1] / 3.6)
+        }
+        (s, None) => {
+            let s = s.unwrap_or(60.0);
+            crate::error::require_positive("speed_kmh", s)?;
+            (s / 3.6, s / 3.6)
+        }
+    };
+
+    let control_dt = kw.f64_or("control_dt", DEFAULT_CONTROL_DT)?;
+    crate::error::require_positive("control_dt", control_dt)?;
+    let physics_dt = kw.f64_or("physics_dt", DEFAULT_PHYSICS_DT)?;
+    crate::error::require_positive("physics_dt", physics_dt)?;
+    let substeps = whole_ratio(control_dt, physics_dt).ok_or_else(|| {
+        Error::invalid("physics_dt", format!("control_dt ({control_dt} s) must be a whole multiple of physics_dt ({physics_dt} s)"))
+    })?;
+    let duration = kw.f64("episode_duration")?;
+    let max_steps = kw.i64("max_episode_steps")?;
+    let episode_steps = match (duration, max_steps) {
+        (Some(_), Some(_)) => {
+            return Err(Error::invalid(
+                "max_episode_steps",
+                "give episode_duration or max_episode_steps, not both",
+            ));
+        }
+        (_, Some(n)) => {
+            if n < 1 {
+                return Err(Error::invalid(
+                    "max_episode_steps",
+                    format!("must be >= 1, got {n}"),
+                ));
+            }
+            n as usize
+        }
+        (d, None) => {
+            let d = d.unwrap_or(DEFAULT_EPISODE_DURATION);
+            crate::error::require_positive("episode_duration", d)?;
+            whole_ratio(d, control_dt).ok_or_else(|| {
+                Error::invalid(
+                    "episode_duration",
+                    format!("must be a whole number of control steps of {control_dt} s, got {d}"),
+                )
+            })?
+        }
+    };
+    let episode_time = episode_steps as f64 * control_dt;
+
+    let choices = kw.strs("road_class_choices")?;
+    let needed_length = speed_range.1 * episode_time + params.wheelbase() + 1.0;
+    if choices.is_some() && kw.has("road_class") {
+        return Err(Error::invalid(
+            "road_class_choices",
+            "give road_class or road_class_choices, not both",
+        ));
+    }
+    let road = match road_spec(&mut kw, needed_length)? {
+        RoadSpec::Flat | RoadSpec::Bump(_) if choices.is_some() => {
+            return Err(Error::invalid(
+                "road_class_choices",
+                "applies to road=\"iso8608\" only",
+            ));
+        }
+        RoadSpec::Flat => RoadChoice::Flat,
+        RoadSpec::Bump(b) => RoadChoice::Bump(b),
+        RoadSpec::Iso8608 { psd, dx, length } => {
+            let gd_n0_choices = match choices {
+                None => Vec::new(),
+                Some(c) if c.is_empty() => {
+                    return Err(Error::invalid(
+                        "road_class_choices",
+                        "must name at least one class",
+                    ));
+                }
+                Some(c) => c
+                    .iter()
+                    .map(|name| {
+                        Iso8608::class_gd_n0(name)
+                            .map_err(|e| Error::invalid("road_class_choices", e.message))
+                    })
+                    .collect::<Result<_>>()?,
+            };
+            RoadChoice::Iso {
+                psd,
+                dx,
+                length,
+                gd_n0_choices,
+            }
+        }
+    };
+
+    let mut reward_weights = RewardWeights::defaults(model);
+    for (name, value) in kw.map("reward_weights")? {
+        let slot = match name.as_str() {
+            "heave" => &mut reward_weights.heave,
+            "pitch" if model == ModelKind::Half => &mut reward_weights.pitch,
+            "tyre" => &mut reward_weights.tyre,
+            "travel" => &mut reward_weights.travel,
+            _ => {
+                let known = if model == ModelKind::Half {
+                    "heave, pitch, tyre, travel"
+                } else {
+                    "heave, tyre, travel"
+                };
+                return Err(Error::invalid(
+                    format!("reward_weights[{name:?}]"),
+                    format!("unknown term; known: {known}"),
+                ));
+            }
+        };
+        *slot = value;
+    }
+    let observation_mode = ObservationMode::parse(&kw.str_or("observation_mode", "sensors")?)?;
+    let normalize_actions = kw.bool_or("normalize_actions", false)?;
+    let autoreset = match kw.str("autoreset_mode")? {
+        Some(mode) => AutoresetMode::parse(&mode)?,
+        None => autoreset,
+    };
+    let damper_tau = kw.f64_or("damper_tau", 0.0)?;
+    let num_threads = match kw.i64("num_threads")? {
+        None => None,
+        Some(n) if (1..=1024).contains(&n) => Some(n as usize),
+        Some(n) => {
+            return Err(Error::invalid(
+                "num_threads",
+                format!("must be between 1 and 1024, got {n}"),
+            ));
+        }
+    };
+    kw.finish("the environment")?;
+    let config = EnvConfig {
+        params,
+        options,
+        road,
+        speed_range,
+        control_dt,
+        substeps,
+        episode_steps,
+        damper_tau,
+        reward_weights,
+        observation_mode,
+        normalize_actions,
+        autoreset,
+    };
+    config.validate()?;
+    Ok(EnvSettings {
+        config,
+        num_threads,
+    })
+}
+
+#[cfg(test)]
+mod env_tests {
+    use super::*;
+    use crate::batch::AutoresetMode;
+
+    fn kw(pairs: &[(&str, Value)]) -> Vec<(String, Value)> {
+        pairs
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect()
+    }
+
+    #[test]
+    fn defaults() {
+        let s = env(ModelKind::Half, vec![], AutoresetMode::NextStep).unwrap();
+        let c = s.config;
+        assert_eq!(c.substeps, 10);
+        assert_eq!(c.episode_steps, 1000);
+        assert!(c.options.tire_liftoff);
+        assert_eq!(c.obs_dim(), 12);
+        assert_eq!(c.observation_names().len(), 12);
+    }
+
+    #[test]
+    fn errors_name_their_keyword() {
+        let cases: Vec<(Vec<(String, Value)>, &str)> = vec![
+            (kw(&[("physics_dt", Value::Float(0.003))]), "physics_dt"),
+            (kw(&[("control_dt", Value::Float(-0.01))]), "control_dt"),
+            (
+                kw(&[("episode_duration", Value::Float(10.005))]),
+                "episode_duration",
+            ),
+            (
+                kw(&[("speed_kmh_range", Value::Floats(vec![80.0, 40.0]))]),
+                "speed_kmh_range",
+            ),
+            (
+                kw(&[("speed_kmh_range", Value::Floats(vec![40.0]))]),
+                "speed_kmh_range",
+            ),
+            (
+                kw(&[(
+                    "road_class_choices",
+                    Value::Strs(vec!["A".into(), "Q".into()]),
+                )]),
+                "road_class_choices",
+            ),
+            (
+                kw(&[("reward_weights", Value::Map(vec![("comfort".into(), 1.0)]))]),
+                "reward_weights[\"comfort\"]",
+            ),
+            (
+                kw(&[("reward_weights", Value::Map(vec![("heave".into(), -1.0)]))]),
+                "reward_weights[\"heave\"]",
+            ),
+            (
+                kw(&[("observation_mode", Value::Str("pixels".into()))]),
+                "observation_mode",
+            ),
+            (
+                kw(&[("autoreset_mode", Value::Str("never".into()))]),
+                "autoreset_mode",
+            ),
+            (kw(&[("num_threads", Value::Int(0))]), "num_threads"),
+            (
+                kw(&[("max_episode_steps", Value::Int(0))]),
+                "max_episode_steps",
+            ),
+            (kw(&[("damper_tau", Value::Float(-1.0))]), "damper_tau"),
+            (
+                kw(&[("normalize_actions", Value::Str("yes".into()))]),
+                "normalize_actions",
+            ),
+            (kw(&[("whatever", Value::Int(3))]), "whatever"),
+            (
+                kw(&[
+                    ("road", Value::Str("bump".into())),
+                    ("road_class_choices", Value::Strs(vec!["A".into()])),
+                ]),
+                "road_class_choices",
+            ),
+        ];
+        for (args, name) in cases {
+            let err = env(ModelKind::Half, args.clone(), AutoresetMode::NextStep).unwrap_err();
+            assert_eq!(err.name, name, "{args:?}: {err}");
+        }
+    }
+}
