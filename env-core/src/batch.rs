@@ -20,9 +20,10 @@ use crate::integrate::{StageTime, rk4_step};
 use crate::metrics::{Accumulator, MetricConstants, WkFilter};
 use crate::model::{ModelOptions, Outputs, Vehicle};
 use crate::params::{ModelKind, VehicleParams};
-use crate::random::{EnvRng, rng_from_seed, uniform_index, uniform_range};
+use crate::random::{EnvRng, load_rng, rng_from_seed, save_rng, uniform_index, uniform_range};
 use crate::real::{Lanes, Real};
 use crate::road::{Bump, Iso8608, RoadGenerator, RoadProfile, RoadSpec, SynthScratch};
+use crate::serial::{Reader, Writer};
 
 /// Environments per chunk.
 pub const LANES: usize = 4;
@@ -41,11 +42,12 @@ pub enum AutoresetMode {
 }
 
 impl AutoresetMode {
-    /// Parse "next_step" / "same_step" / "disabled".
+    /// Parse "next_step" / "same_step" / "disabled" (case and underscores ignored, so
+    /// gymnasium's "NextStep" and "SameStep" work too).
     pub fn parse(name: &str) -> Result<Self> {
-        match name.to_ascii_lowercase().as_str() {
-            "next_step" => Ok(Self::NextStep),
-            "same_step" => Ok(Self::SameStep),
+        match name.to_ascii_lowercase().replace('_', "").as_str() {
+            "nextstep" => Ok(Self::NextStep),
+            "samestep" => Ok(Self::SameStep),
             "disabled" => Ok(Self::Disabled),
             other => Err(Error::invalid(
                 "autoreset_mode",
@@ -776,6 +778,112 @@ impl<const W: usize, const S: usize> Engine<W, S> {
     }
 }
 
+impl<const W: usize, const S: usize> Engine<W, S> {
+    /// Everything that evolves (generators, states, dampers, episode accumulators), as bytes.
+    /// Random roads are not stored: they are replayed from the generator state saved at the
+    /// start of the episode.
+    pub fn save_state(&mut self) -> Vec<u8> {
+        let mut w = Writer::default();
+        w.u64(STATE_MAGIC);
+        w.u64(self.n_envs as u64);
+        w.u64(S as u64);
+        for chunk in &mut self.chunks {
+            for lane in 0..chunk.slots.len() {
+                let slot = &chunk.slots[lane];
+                save_rng(&slot.rng, &mut w);
+                save_rng(&slot.episode_rng, &mut w);
+                w.f64(slot.speed);
+                w.f64(slot.gd_n0);
+                w.u64(slot.physics_steps);
+                w.u64(slot.steps as u64);
+                w.f64(slot.episode_return);
+                for term in slot.reward_terms {
+                    w.f64(term);
+                }
+                w.bool(slot.pending_reset);
+                w.bool(slot.ended);
+                w.bool(slot.started);
+                for k in 0..S {
+                    w.f64(chunk.state[k].lane(lane));
+                }
+                for k in 0..W {
+                    w.f64(chunk.coefficient[k].lane(lane));
+                }
+                w.f64s(&chunk.accumulator.lane_values(lane));
+            }
+        }
+        w.bytes
+    }
+
+    /// Restore [`Engine::save_state`] output of an engine with the same configuration and
+    /// size. On error nothing changes.
+    pub fn load_state(&mut self, bytes: &[u8]) -> Result<()> {
+        let mut r = Reader::new(bytes);
+        if r.u64()? != STATE_MAGIC {
+            return Err(Error::invalid(
+                "state",
+                "not a saved suspension_gym environment state",
+            ));
+        }
+        if r.u64()? != self.n_envs as u64 || r.u64()? != S as u64 {
+            return Err(Error::invalid(
+                "state",
+                "saved for a different number of environments or another model",
+            ));
+        }
+        let shared = &self.shared;
+        let mut chunks = self.chunks.clone();
+        let mut scratch = SynthScratch::default();
+        for chunk in &mut chunks {
+            for lane in 0..chunk.slots.len() {
+                let rng = load_rng(&mut r)?;
+                let episode_rng = load_rng(&mut r)?;
+                let speed = r.f64()?;
+                let gd_n0 = r.f64()?;
+                let slot = &mut chunk.slots[lane];
+                slot.physics_steps = r.u64()?;
+                slot.steps = r.u64()? as usize;
+                slot.episode_return = r.f64()?;
+                for term in &mut slot.reward_terms {
+                    *term = r.f64()?;
+                }
+                slot.pending_reset = r.bool()?;
+                slot.ended = r.bool()?;
+                slot.started = r.bool()?;
+                if slot.started {
+                    // Replay the episode's draws to rebuild its road.
+                    slot.rng = episode_rng.clone();
+                    Chunk::<W, S>::draw_episode(shared, slot, &mut scratch);
+                    if slot.speed.to_bits() != speed.to_bits()
+                        || slot.gd_n0.to_bits() != gd_n0.to_bits()
+                    {
+                        return Err(Error::invalid(
+                            "state",
+                            "saved state does not match this configuration",
+                        ));
+                    }
+                }
+                slot.rng = rng;
+                slot.episode_rng = episode_rng;
+                for k in 0..S {
+                    chunk.state[k].set_lane(lane, r.f64()?);
+                }
+                for k in 0..W {
+                    chunk.coefficient[k].set_lane(lane, r.f64()?);
+                }
+                if !chunk.accumulator.set_lane_values(lane, &r.f64s()?) {
+                    return Err(Error::invalid("state", "saved metrics have the wrong size"));
+                }
+            }
+        }
+        r.finish()?;
+        self.chunks = chunks;
+        Ok(())
+    }
+}
+
+const STATE_MAGIC: u64 = 0x5347_594d_0000_0001;
+
 /// A chunk's slices of the step's inputs and outputs (see [`StepBuffers`]).
 struct ChunkIo<'a> {
     actions: &'a [f32],
@@ -1166,6 +1274,14 @@ impl AnyEngine {
     pub fn state(&self, i: usize) -> Vec<f64> {
         dispatch!(self, e => e.state(i).to_vec())
     }
+    /// See [`Engine::save_state`].
+    pub fn save_state(&mut self) -> Vec<u8> {
+        dispatch!(self, e => e.save_state())
+    }
+    /// See [`Engine::load_state`].
+    pub fn load_state(&mut self, bytes: &[u8]) -> Result<()> {
+        dispatch!(self, e => e.load_state(bytes))
+    }
 }
 
 #[cfg(test)]
@@ -1386,6 +1502,29 @@ mod tests {
         assert_eq!(a.obs, b.obs);
         // The normalised damping entries read 1 and 0.
         assert_eq!((a.obs[10], a.obs[11]), (1.0, 0.0));
+    }
+
+    #[test]
+    fn a_restored_engine_continues_bit_identically() {
+        let config = settings(vec![], AutoresetMode::NextStep);
+        let mut engine = AnyEngine::new(config.clone(), 5, 2, 0).unwrap();
+        let mut b = Buffers::new(&config, 5);
+        engine.reset(Seeds::Base(21), None, &mut b.obs).unwrap();
+        for step in 0..17 {
+            b.step(&mut engine, &actions(5, step)).unwrap();
+        }
+        let saved = engine.save_state();
+        let mut restored = AnyEngine::new(config.clone(), 5, 1, 12345).unwrap();
+        assert!(restored.load_state(&saved[..saved.len() - 1]).is_err());
+        restored.load_state(&saved).unwrap();
+        let mut c = Buffers::new(&config, 5);
+        for step in 17..80 {
+            b.step(&mut engine, &actions(5, step)).unwrap();
+            c.step(&mut restored, &actions(5, step)).unwrap();
+            assert_eq!(b.obs, c.obs, "step {step}");
+            assert_eq!(b.reward, c.reward);
+            assert_eq!(b.info_mask, c.info_mask);
+        }
     }
 
     #[test]

@@ -16,6 +16,7 @@ pub mod params;
 pub mod random;
 pub mod real;
 pub mod road;
+pub mod serial;
 pub mod simulate;
 
 pub use error::{Error, Result};

@@ -304,44 +304,63 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
         }
     }
 
-    /// Reset lane `lane` to empty.
+    /// Visit every running value, in a fixed order.
+    fn for_each_value(&mut self, mut f: impl FnMut(&mut T)) {
+        for v in [
+            &mut self.samples,
+            &mut self.has_previous,
+            &mut self.previous_heave_acc,
+            &mut self.sum_heave_acc_sq,
+            &mut self.peak_heave_acc,
+            &mut self.sum_pitch_acc_sq,
+            &mut self.peak_pitch_acc,
+            &mut self.sum_weighted_heave_sq,
+            &mut self.sum_jerk_sq,
+            &mut self.peak_heave,
+            &mut self.peak_pitch,
+            &mut self.dissipated_energy,
+        ] {
+            f(v);
+        }
+        for array in [
+            &mut self.sum_wheel_acc_sq,
+            &mut self.peak_wheel_acc,
+            &mut self.sum_tire_ratio_sq,
+            &mut self.liftoff_samples,
+            &mut self.sum_stroke_sq,
+            &mut self.peak_stroke,
+            &mut self.overtravel_samples,
+        ] {
+            array.iter_mut().for_each(&mut f);
+        }
+        self.wk.z.iter_mut().flatten().for_each(f);
+    }
+
+    /// Reset lane `lane` to empty (every running value starts at zero).
     pub fn clear_lane(&mut self, lane: usize) {
-        let fresh = Self::new();
-        macro_rules! copy_lane {
-            ($($field:ident),*) => { $( self.$field.set_lane(lane, fresh.$field.lane(lane)); )* };
+        self.for_each_value(|v| v.set_lane(lane, 0.0));
+    }
+
+    /// The running values of lane `lane` (for saving an environment).
+    pub fn lane_values(&mut self, lane: usize) -> Vec<f64> {
+        let mut out = Vec::new();
+        self.for_each_value(|v| out.push(v.lane(lane)));
+        out
+    }
+
+    /// Restore lane `lane` from [`Accumulator::lane_values`]; false if the length is wrong.
+    pub fn set_lane_values(&mut self, lane: usize, values: &[f64]) -> bool {
+        let mut count = 0;
+        self.for_each_value(|_| count += 1);
+        if count != values.len() {
+            return false;
         }
-        copy_lane!(
-            samples,
-            has_previous,
-            previous_heave_acc,
-            sum_heave_acc_sq,
-            peak_heave_acc,
-            sum_pitch_acc_sq,
-            peak_pitch_acc,
-            sum_weighted_heave_sq,
-            sum_jerk_sq,
-            peak_heave,
-            peak_pitch,
-            dissipated_energy
-        );
-        for w in 0..W {
-            for field in [
-                &mut self.sum_wheel_acc_sq,
-                &mut self.peak_wheel_acc,
-                &mut self.sum_tire_ratio_sq,
-                &mut self.liftoff_samples,
-                &mut self.sum_stroke_sq,
-                &mut self.peak_stroke,
-                &mut self.overtravel_samples,
-            ] {
-                field[w].set_lane(lane, 0.0);
-            }
-        }
-        for section in &mut self.wk.z {
-            for z in section {
-                z.set_lane(lane, 0.0);
-            }
-        }
+        let mut k = 0;
+        self.for_each_value(|v| {
+            v.set_lane(lane, values[k]);
+            k += 1;
+        });
+        true
     }
 }
 

@@ -34,3 +34,22 @@ pub fn uniform_index(rng: &mut EnvRng, n: usize) -> usize {
 pub fn next_u64(rng: &mut EnvRng) -> u64 {
     rng.next_u64()
 }
+
+/// Save a generator's exact position.
+pub fn save_rng(rng: &EnvRng, w: &mut crate::serial::Writer) {
+    w.blob(&rng.get_seed());
+    w.u64(rng.get_stream());
+    w.u128(rng.get_word_pos());
+}
+
+/// Restore a generator saved by [`save_rng`].
+pub fn load_rng(r: &mut crate::serial::Reader<'_>) -> crate::Result<EnvRng> {
+    let seed: [u8; 32] = r
+        .blob()?
+        .try_into()
+        .map_err(|_| crate::Error::invalid("state", "saved generator seed has the wrong length"))?;
+    let mut rng = EnvRng::from_seed(seed);
+    rng.set_stream(r.u64()?);
+    rng.set_word_pos(r.u128()?);
+    Ok(rng)
+}

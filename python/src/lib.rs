@@ -4,11 +4,15 @@
 //! parsed and validated by `env_core::config`, and every core error becomes a `ValueError`.
 //! Nothing here panics on bad input.
 
-use numpy::{PyArray1, PyArrayMethods};
+use numpy::{
+    PyArray1, PyArrayDyn, PyArrayMethods, PyReadonlyArray1, PyReadwriteArray1, PyReadwriteArray2,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
+use env_core::batch::{AnyEngine, AutoresetMode, Seeds, StepBuffers};
 use env_core::config::{self, Kwargs, Value};
 use env_core::control::Law;
 use env_core::params::{ModelKind, VehicleParams};
@@ -281,8 +285,451 @@ fn vehicle_params<'py>(
     Ok(d)
 }
 
+/// Read an action array of `rows` x `cols` values (any real dtype, any layout) as f32,
+/// saturating finite values beyond the f32 range.
+fn read_actions(action: &Bound<'_, PyAny>, shape: &[usize], out: &mut Vec<f32>) -> PyResult<()> {
+    let expected: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let expected = format!(
+        "({})",
+        expected.join(", ") + if shape.len() == 1 { "," } else { "" }
+    );
+    let shape_error = |got: &[usize]| {
+        PyValueError::new_err(format!(
+            "invalid `action`: must have shape {expected}, got shape {got:?}"
+        ))
+    };
+    out.clear();
+    if let Ok(a) = action.cast::<PyArrayDyn<f32>>() {
+        if a.shape() != shape {
+            return Err(shape_error(a.shape()));
+        }
+        let view = a.readonly();
+        match view.as_slice() {
+            Ok(slice) => out.extend_from_slice(slice),
+            Err(_) => out.extend(view.as_array().iter().copied()),
+        }
+        return Ok(());
+    }
+    // Anything else: let numpy convert it (lists, other dtypes, scalars, array-likes).
+    let numpy = PyModule::import(action.py(), "numpy")?;
+    let converted = numpy
+        .call_method1("asarray", (action, "float64"))
+        .map_err(|e| {
+            PyValueError::new_err(format!(
+                "invalid `action`: must be an array of real numbers ({e})"
+            ))
+        })?;
+    let a = converted
+        .cast::<PyArrayDyn<f64>>()
+        .map_err(|_| PyValueError::new_err("invalid `action`: must be an array of real numbers"))?;
+    if a.shape() != shape {
+        return Err(shape_error(a.shape()));
+    }
+    let view = a.readonly();
+    let to_f32 = |x: f64| {
+        if x.is_finite() {
+            x.clamp(f32::MIN as f64, f32::MAX as f64) as f32
+        } else {
+            x as f32
+        }
+    };
+    out.extend(view.as_array().iter().map(|x| to_f32(*x)));
+    Ok(())
+}
+
+/// Seeds from Python: None, an int (sub-env i gets seed + i) or one int per sub-env.
+fn read_seeds(seed: Option<&Bound<'_, PyAny>>, storage: &mut Vec<u64>) -> PyResult<Option<u64>> {
+    storage.clear();
+    let Some(seed) = seed.filter(|s| !s.is_none()) else {
+        return Ok(None);
+    };
+    let bad = || {
+        PyValueError::new_err(
+            "invalid `seed`: must be None, a non-negative integer or a list of them",
+        )
+    };
+    if seed.cast::<PyBool>().is_ok() {
+        return Err(bad());
+    }
+    if let Ok(v) = seed.extract::<u64>() {
+        return Ok(Some(v));
+    }
+    if seed.cast::<PyList>().is_ok()
+        || seed.cast::<PyTuple>().is_ok()
+        || seed.hasattr("__array__")?
+    {
+        for item in seed.try_iter()? {
+            let item = item?;
+            if item.is_none() {
+                return Err(PyValueError::new_err(
+                    "invalid `seed`: a list of seeds must not contain None",
+                ));
+            }
+            storage.push(item.extract::<u64>().map_err(|_| bad())?);
+        }
+        return Ok(None);
+    }
+    Err(bad())
+}
+
+/// The batched engine: N sub-environments of one model, stepped in one call with the GIL released.
+#[pyclass(module = "suspension_gym._core")]
+struct BatchEnv {
+    engine: AnyEngine,
+    obs_dim: usize,
+    n_dampers: usize,
+    info_names: Vec<String>,
+    // Buffers of the single-environment fast path.
+    actions: Vec<f32>,
+    seeds: Vec<u64>,
+    obs: Vec<f32>,
+    reward: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    info: Vec<f64>,
+    info_mask: Vec<bool>,
+    final_obs: Vec<f32>,
+}
+
+#[pymethods]
+impl BatchEnv {
+    /// `BatchEnv(model, num_envs, entropy, autoreset_mode="next_step", **env_kwargs)`.
+    #[new]
+    #[pyo3(signature = (model, num_envs, entropy, autoreset_mode="next_step", **kw))]
+    fn new(
+        model: &str,
+        num_envs: i64,
+        entropy: u64,
+        autoreset_mode: &str,
+        kw: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let model = ModelKind::parse(model).map_err(value_error)?;
+        let autoreset = AutoresetMode::parse(autoreset_mode).map_err(value_error)?;
+        if !(1..=(1i64 << 24)).contains(&num_envs) {
+            return Err(PyValueError::new_err(format!(
+                "invalid `num_envs`: must be between 1 and 16777216, got {num_envs}"
+            )));
+        }
+        let settings = config::env(model, kwargs(kw)?, autoreset).map_err(value_error)?;
+        let threads = settings.num_threads.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        });
+        let n = num_envs as usize;
+        let engine = AnyEngine::new(settings.config, n, threads, entropy).map_err(value_error)?;
+        let config = engine.config();
+        let (obs_dim, n_dampers, info_names) =
+            (config.obs_dim(), config.n_dampers(), config.info_names());
+        let n_info = info_names.len();
+        let single = if n == 1 { 1 } else { 0 };
+        Ok(Self {
+            engine,
+            obs_dim,
+            n_dampers,
+            info_names,
+            actions: Vec::new(),
+            seeds: Vec::new(),
+            obs: vec![0.0; single * obs_dim],
+            reward: vec![0.0; single],
+            terminated: vec![false; single],
+            truncated: vec![false; single],
+            info: vec![0.0; single * n_info],
+            info_mask: vec![false; single],
+            final_obs: vec![0.0; single * obs_dim],
+        })
+    }
+
+    /// Number of sub-environments.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.engine.n_envs()
+    }
+    /// Worker threads.
+    #[getter]
+    fn num_threads(&self) -> usize {
+        self.engine.num_threads()
+    }
+    /// Length of an observation.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    /// Number of controllable dampers (the action length).
+    #[getter]
+    fn n_dampers(&self) -> usize {
+        self.n_dampers
+    }
+    /// Names of the observation entries.
+    #[getter]
+    fn observation_names(&self) -> Vec<String> {
+        self.engine.config().observation_names()
+    }
+    /// Names of the per-episode values reported at episode end.
+    #[getter]
+    fn info_names(&self) -> Vec<String> {
+        self.info_names.clone()
+    }
+    /// (c_min, c_max) per damper (N*s/m).
+    #[getter]
+    fn damping_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        let p = &self.engine.config().params;
+        let axles = &p.axles[..p.n_wheels()];
+        (
+            axles.iter().map(|a| a.c_min).collect(),
+            axles.iter().map(|a| a.c_max).collect(),
+        )
+    }
+    /// Whether actions are normalised to [-1, 1].
+    #[getter]
+    fn normalize_actions(&self) -> bool {
+        self.engine.config().normalize_actions
+    }
+    /// "next_step", "same_step" or "disabled".
+    #[getter]
+    fn autoreset_mode(&self) -> &'static str {
+        match self.engine.config().autoreset {
+            AutoresetMode::NextStep => "next_step",
+            AutoresetMode::SameStep => "same_step",
+            AutoresetMode::Disabled => "disabled",
+        }
+    }
+    /// Control steps per episode.
+    #[getter]
+    fn episode_steps(&self) -> usize {
+        self.engine.config().episode_steps
+    }
+    /// Control period (s).
+    #[getter]
+    fn control_dt(&self) -> f64 {
+        self.engine.config().control_dt
+    }
+    /// Physics step (s).
+    #[getter]
+    fn physics_dt(&self) -> f64 {
+        self.engine.config().physics_dt()
+    }
+    /// "quarter" or "half".
+    #[getter]
+    fn model(&self) -> &'static str {
+        self.engine.config().params.model.name()
+    }
+    /// The vehicle parameters (dict, SI units).
+    #[getter]
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let p = &self.engine.config().params;
+        let d = PyDict::new(py);
+        for name in p.names() {
+            d.set_item(&name, p.get(&name).map_err(value_error)?)?;
+        }
+        Ok(d)
+    }
+    /// Reward weights (dict).
+    #[getter]
+    fn reward_weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let c = self.engine.config();
+        let w = c.reward_weights;
+        let d = PyDict::new(py);
+        d.set_item("heave", w.heave)?;
+        if c.params.model == ModelKind::Half {
+            d.set_item("pitch", w.pitch)?;
+        }
+        d.set_item("tyre", w.tyre)?;
+        d.set_item("travel", w.travel)?;
+        Ok(d)
+    }
+
+    /// Physical state vector of sub-environment `index`.
+    fn state<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        if index >= self.engine.n_envs() {
+            return Err(PyValueError::new_err(format!(
+                "invalid `index`: {index} >= num_envs"
+            )));
+        }
+        Ok(array(py, self.engine.state(index)))
+    }
+
+    /// Reset the sub-environments selected by `mask` (all if None), writing their first
+    /// observations into the rows of `obs` (N x obs_dim float32).
+    #[pyo3(signature = (obs, seed=None, mask=None))]
+    fn reset(
+        &mut self,
+        py: Python<'_>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        seed: Option<&Bound<'_, PyAny>>,
+        mask: Option<PyReadonlyArray1<'_, bool>>,
+    ) -> PyResult<()> {
+        let base = read_seeds(seed, &mut self.seeds)?;
+        let seeds = match base {
+            Some(b) => Seeds::Base(b),
+            None if !self.seeds.is_empty() => Seeds::PerEnv(&self.seeds),
+            None => Seeds::Continue,
+        };
+        let mask =
+            match &mask {
+                Some(m) => Some(m.as_slice().map_err(|_| {
+                    PyValueError::new_err("invalid `reset_mask`: must be contiguous")
+                })?),
+                None => None,
+            };
+        let obs = obs
+            .as_slice_mut()
+            .map_err(|_| PyValueError::new_err("invalid `obs`: must be a contiguous buffer"))?;
+        let engine = &mut self.engine;
+        py.detach(|| engine.reset(seeds, mask, obs))
+            .map_err(value_error)
+    }
+
+    /// Step all sub-environments: `actions` (N x n_dampers) in, results written into the
+    /// preallocated buffers. Invalid actions raise ValueError and change nothing.
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        actions: &Bound<'_, PyAny>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        mut reward: PyReadwriteArray1<'_, f64>,
+        mut terminated: PyReadwriteArray1<'_, bool>,
+        mut truncated: PyReadwriteArray1<'_, bool>,
+        mut info: PyReadwriteArray2<'_, f64>,
+        mut info_mask: PyReadwriteArray1<'_, bool>,
+        mut final_obs: PyReadwriteArray2<'_, f32>,
+    ) -> PyResult<()> {
+        let n = self.engine.n_envs();
+        read_actions(actions, &[n, self.n_dampers], &mut self.actions)?;
+        let contiguous = |name: &str| {
+            PyValueError::new_err(format!("invalid `{name}`: must be a contiguous buffer"))
+        };
+        let buffers = StepBuffers {
+            obs: obs.as_slice_mut().map_err(|_| contiguous("obs"))?,
+            reward: reward.as_slice_mut().map_err(|_| contiguous("reward"))?,
+            terminated: terminated
+                .as_slice_mut()
+                .map_err(|_| contiguous("terminated"))?,
+            truncated: truncated
+                .as_slice_mut()
+                .map_err(|_| contiguous("truncated"))?,
+            info: info.as_slice_mut().map_err(|_| contiguous("info"))?,
+            info_mask: info_mask
+                .as_slice_mut()
+                .map_err(|_| contiguous("info_mask"))?,
+            final_obs: final_obs
+                .as_slice_mut()
+                .map_err(|_| contiguous("final_obs"))?,
+        };
+        let (engine, actions) = (&mut self.engine, &self.actions);
+        py.detach(|| engine.step(actions, buffers))
+            .map_err(value_error)
+    }
+
+    /// Single-environment reset: returns the first observation (float32 array).
+    #[pyo3(signature = (seed=None))]
+    fn reset_single<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        self.require_single()?;
+        let seeds = match read_seeds(seed, &mut self.seeds)? {
+            Some(b) => Seeds::Base(b),
+            None if !self.seeds.is_empty() => {
+                return Err(PyValueError::new_err(
+                    "invalid `seed`: must be None or an integer",
+                ));
+            }
+            None => Seeds::Continue,
+        };
+        self.engine
+            .reset(seeds, None, &mut self.obs)
+            .map_err(value_error)?;
+        Ok(PyArray1::from_slice(py, &self.obs))
+    }
+
+    /// Single-environment step: (obs, reward, terminated, truncated, info dict or None).
+    fn step_single<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f32>>,
+        f64,
+        bool,
+        bool,
+        Option<Bound<'py, PyDict>>,
+    )> {
+        self.require_single()?;
+        read_actions(action, &[self.n_dampers], &mut self.actions)?;
+        let buffers = StepBuffers {
+            obs: &mut self.obs,
+            reward: &mut self.reward,
+            terminated: &mut self.terminated,
+            truncated: &mut self.truncated,
+            info: &mut self.info,
+            info_mask: &mut self.info_mask,
+            final_obs: &mut self.final_obs,
+        };
+        self.engine
+            .step(&self.actions, buffers)
+            .map_err(value_error)?;
+        let info = if self.info_mask[0] {
+            let d = PyDict::new(py);
+            for (name, value) in self.info_names.iter().zip(&self.info) {
+                d.set_item(name, *value)?;
+            }
+            Some(d)
+        } else {
+            None
+        };
+        Ok((
+            PyArray1::from_slice(py, &self.obs),
+            self.reward[0],
+            self.terminated[0],
+            self.truncated[0],
+            info,
+        ))
+    }
+
+    /// The evolving state of every sub-environment, as bytes (for pickling).
+    fn save_state<'py>(&mut self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
+        pyo3::types::PyBytes::new(py, &self.engine.save_state())
+    }
+
+    /// Restore [`BatchEnv::save_state`] bytes; raises ValueError (and changes nothing) on a
+    /// mismatch.
+    fn load_state(&mut self, state: &[u8]) -> PyResult<()> {
+        self.engine.load_state(state).map_err(value_error)
+    }
+
+    /// The single-environment observation buffer (a copy).
+    fn last_obs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.obs)
+    }
+
+    /// Set the single-environment observation buffer (after a restore).
+    fn set_last_obs(&mut self, obs: Vec<f32>) -> PyResult<()> {
+        if obs.len() != self.obs.len() {
+            return Err(PyValueError::new_err("invalid `obs`: wrong length"));
+        }
+        self.obs = obs;
+        Ok(())
+    }
+}
+
+impl BatchEnv {
+    fn require_single(&self) -> PyResult<()> {
+        if self.engine.n_envs() == 1 {
+            Ok(())
+        } else {
+            Err(PyValueError::new_err(
+                "the single-environment calls need num_envs == 1",
+            ))
+        }
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<BatchEnv>()?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(iso8608_profile, m)?)?;
     m.add_function(wrap_pyfunction!(class_gd_n0, m)?)?;

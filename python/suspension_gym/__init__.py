@@ -14,10 +14,30 @@ from __future__ import annotations
 
 from typing import Any
 
+from gymnasium.envs.registration import register, registry
+
 from . import _core, roads
 from ._core import __version__
 
-__all__ = ["simulate", "roads", "vehicle_params", "__version__"]
+__all__ = ["simulate", "roads", "vehicle_params", "HALF_CAR_ID", "QUARTER_CAR_ID", "__version__"]
+
+#: Gymnasium id of the 4-DOF half car.
+HALF_CAR_ID = "suspension_gym/SemiActiveHalfCar-v0"
+#: Gymnasium id of the 2-DOF quarter car.
+QUARTER_CAR_ID = "suspension_gym/SemiActiveQuarterCar-v0"
+
+for _id, _single, _vector in [
+    (HALF_CAR_ID, "SemiActiveHalfCarEnv", "HalfCarVectorEnv"),
+    (QUARTER_CAR_ID, "SemiActiveQuarterCarEnv", "QuarterCarVectorEnv"),
+]:
+    if _id not in registry:
+        # No max_episode_steps: the environment truncates itself at `episode_duration`, so that
+        # it knows its last step and reports the episode's metrics there.
+        register(
+            id=_id,
+            entry_point=f"suspension_gym.envs:{_single}",
+            vector_entry_point=f"suspension_gym.vector:{_vector}",
+        )
 
 
 def simulate(**kwargs: Any) -> dict[str, Any]:

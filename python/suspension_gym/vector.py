@@ -1,0 +1,179 @@
+"""The native vector environment: all sub-environments stepped in one Rust call.
+
+``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", num_threads=T, **kwargs)``
+returns a :class:`SemiActiveVectorEnv`. It takes the single environment's keyword arguments plus
+``num_threads`` (default: all cores), ``autoreset_mode`` (``AutoresetMode.NEXT_STEP`` default, or
+``SAME_STEP``) and ``copy`` (return copies of the internal buffers, default True).
+
+Sub-environment i reset with seed s is, bit for bit, the single environment reset with s + i.
+"""
+
+from __future__ import annotations
+
+import secrets
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from . import _core
+from .envs import make_spaces
+
+
+class SemiActiveVectorEnv(gym.vector.VectorEnv):
+    """N semi-active suspensions stepped together in Rust, the GIL released, over rayon threads."""
+
+    model = "half"
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        num_threads: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        copy: bool = True,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if render_mode is not None:
+            raise ValueError(f"invalid `render_mode`: this environment does not render, got {render_mode!r}")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(
+                f"invalid `autoreset_mode`: must be AutoresetMode.NEXT_STEP or SAME_STEP, got {autoreset_mode!r}"
+            ) from None
+        if mode == AutoresetMode.DISABLED:
+            raise ValueError("invalid `autoreset_mode`: DISABLED is not supported, use NEXT_STEP or SAME_STEP")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"invalid `num_envs`: must be a positive integer, got {num_envs!r}")
+        self._init_args = dict(num_envs=int(num_envs), num_threads=num_threads, autoreset_mode=mode.value, copy=copy, **kwargs)
+        self._build(secrets.randbits(64))
+
+    def _build(self, entropy: int) -> None:
+        args = dict(self._init_args)
+        num_envs, mode, self.copy = args.pop("num_envs"), args.pop("autoreset_mode"), args.pop("copy")
+        if args.get("num_threads") is None:
+            args.pop("num_threads")
+        self._core = _core.BatchEnv(self.model, num_envs, entropy, mode, **args)
+        self.num_envs = num_envs
+        self.autoreset_mode = AutoresetMode(mode)
+        self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
+        self.render_mode = None
+        self.single_action_space, self.single_observation_space = make_spaces(self._core)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.observation_names: tuple[str, ...] = tuple(self._core.observation_names)
+        self.info_names: tuple[str, ...] = tuple(self._core.info_names)
+        obs_dim = self._core.obs_dim
+        self._obs = np.zeros((num_envs, obs_dim), dtype=np.float32)
+        self._final_obs = np.zeros((num_envs, obs_dim), dtype=np.float32)
+        self._rewards = np.zeros(num_envs, dtype=np.float64)
+        self._terminations = np.zeros(num_envs, dtype=np.bool_)
+        self._truncations = np.zeros(num_envs, dtype=np.bool_)
+        self._info = np.zeros((num_envs, len(self.info_names)), dtype=np.float64)
+        self._info_mask = np.zeros(num_envs, dtype=np.bool_)
+
+    @property
+    def num_threads(self) -> int:
+        """Worker threads of the engine."""
+        return self._core.num_threads
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The vehicle parameters in use (SI units)."""
+        return self._core.params
+
+    @property
+    def reward_weights(self) -> dict[str, float]:
+        """The reward weights in use."""
+        return self._core.reward_weights
+
+    @property
+    def episode_steps(self) -> int:
+        """Control steps per episode."""
+        return self._core.episode_steps
+
+    @property
+    def control_dt(self) -> float:
+        """Control period (s)."""
+        return self._core.control_dt
+
+    def state(self, index: int) -> np.ndarray:
+        """The physical state vector of sub-environment ``index``."""
+        return self._core.state(index)
+
+    def reset(
+        self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all sub-environments, or those of ``options["reset_mask"]``. An integer seed
+        seeds sub-environment i with ``seed + i``; a list gives each its own seed."""
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+        mask = None
+        if options and options.get("reset_mask") is not None:
+            mask = np.asarray(options["reset_mask"])
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise ValueError(
+                    f"invalid `reset_mask`: must be a bool array of shape ({self.num_envs},), "
+                    f"got {mask.dtype} {mask.shape}"
+                )
+            if not mask.any():
+                raise ValueError("invalid `reset_mask`: must select at least one sub-environment")
+            mask = np.ascontiguousarray(mask)
+        self._core.reset(self._obs, seed=seed, mask=mask)
+        return (self._obs.copy() if self.copy else self._obs), {}
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every sub-environment. NaN/inf or wrongly shaped actions raise ``ValueError``
+        and change nothing."""
+        self._core.step(
+            actions, self._obs, self._rewards, self._terminations, self._truncations,
+            self._info, self._info_mask, self._final_obs,
+        )
+        infos: dict[str, Any] = self._episode_infos() if self._info_mask.any() else {}
+        if self.copy:
+            return self._obs.copy(), self._rewards.copy(), self._terminations.copy(), self._truncations.copy(), infos
+        return self._obs, self._rewards, self._terminations, self._truncations, infos
+
+    def _episode_infos(self) -> dict[str, Any]:
+        """Gymnasium's dict of arrays with ``_key`` masks for the episodes that ended."""
+        mask = self._info_mask.copy()
+        values: dict[str, Any] = {}
+        for j, name in enumerate(self.info_names):
+            column = np.where(mask, self._info[:, j], 0.0)
+            values[name] = column
+            values["_" + name] = mask
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(mask):
+                final_obs[i] = self._final_obs[i].copy()
+            return {"final_obs": final_obs, "_final_obs": mask, "final_info": values, "_final_info": mask}
+        return values
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_core"] = state["_core"].save_state()
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        saved = state.pop("_core")
+        self._init_args = state["_init_args"]
+        self._build(0)
+        # Buffers, spaces and generators exactly as pickled; then the engine's own state.
+        self.__dict__.update(state)
+        self._core.load_state(saved)
+
+
+class HalfCarVectorEnv(SemiActiveVectorEnv):
+    """Vector environment of the 4-DOF half car."""
+
+    model = "half"
+
+
+class QuarterCarVectorEnv(SemiActiveVectorEnv):
+    """Vector environment of the 2-DOF quarter car."""
+
+    model = "quarter"
