@@ -26,7 +26,7 @@ use crate::road::{Bump, Iso8608, RoadGenerator, RoadProfile, RoadSpec, SynthScra
 use crate::serial::{Reader, Writer};
 
 /// Environments per chunk.
-pub const LANES: usize = 4;
+pub const LANES: usize = 8;
 type L = Lanes<LANES>;
 
 /// What a step does for a sub-environment whose episode has ended (gymnasium's autoreset).
@@ -189,6 +189,9 @@ pub struct EnvConfig {
     /// Autoreset behaviour.
     pub autoreset: AutoresetMode,
 }
+
+/// How far ahead (in control steps) the road is prefetched.
+const PREFETCH_CONTROL_STEPS: f64 = 3.0;
 
 /// Reward of a control step whose state became non-finite (it is then terminated).
 pub const NON_FINITE_PENALTY: f64 = -1000.0;
@@ -383,6 +386,7 @@ struct Chunk<const W: usize, const S: usize> {
     coefficient: [L; W],
     accumulator: Accumulator<L, W>,
     slots: Vec<Slot>,
+    /// Road heights under each wheel at every stage time of a control step.
     road_buffer: Vec<[L; W]>,
 }
 
@@ -601,6 +605,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
         let obs_dim = shared.obs_dim;
         let work =
             |c: usize, chunk: &mut Chunk<W, S>, obs: &mut [f32], scratch: &mut SynthScratch| {
+                let mut reset = [false; LANES];
                 for lane in 0..chunk.slots.len() {
                     let i = c * LANES + lane;
                     if mask.is_some_and(|m| !m[i]) {
@@ -612,13 +617,9 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                         Seeds::PerEnv(s) => Some(s[i]),
                     };
                     chunk.reset_lane(shared, lane, seed, scratch);
-                    chunk.write_observation(
-                        shared,
-                        lane,
-                        None,
-                        &mut obs[lane * obs_dim..(lane + 1) * obs_dim],
-                    );
+                    reset[lane] = true;
                 }
+                chunk.write_fresh_observations(shared, &reset, obs);
             };
         match pool {
             Some(pool) if chunks.len() > 1 => pool.install(|| {
@@ -955,29 +956,19 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         slot.front_start = slot.road.front_start(shared.wheelbase);
     }
 
-    /// Write the observation of `lane`; `end` is the evaluation at the end of the last step
-    /// (None right after a reset, when it is computed here).
+    /// Write the observation of `lane` from the evaluation `out` of the chunk's current state
+    /// (with the coefficients in effect) over the road heights `road` under the tyres.
     fn write_observation(
         &self,
         shared: &Shared<W, S>,
         lane: usize,
-        end: Option<&Outputs<L, W>>,
+        out: &Outputs<L, W>,
+        road: &[L; W],
         row: &mut [f32],
     ) {
-        let state: [f64; S] = std::array::from_fn(|k| self.state[k].lane(lane));
-        let coefficient: [f64; W] = std::array::from_fn(|w| self.coefficient[w].lane(lane));
-        let slot = &self.slots[lane];
-        let t = slot.physics_steps as f64 * shared.physics_dt;
-        let road: [f64; W] = slot
-            .road
-            .under_wheels(slot.front_start + slot.speed * t, shared.wheelbase);
-        let out = match end {
-            Some(o) => lane_outputs(o, lane),
-            None => shared.car.eval(&state, &coefficient, &road).1,
-        };
+        let kin = &out.kinematics;
         let mut k = 0;
         for w in 0..W {
-            let kin = &out.kinematics;
             for value in [
                 kin.body_velocity[w],
                 kin.stroke_velocity[w],
@@ -985,26 +976,62 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 kin.wheel_velocity[w],
                 out.body_acc[w],
             ] {
-                row[k] = value as f32;
+                row[k] = value.lane(lane) as f32;
                 k += 1;
             }
         }
         for w in 0..W {
-            row[k] = shared.damper.normalised(w, coefficient[w]) as f32;
+            row[k] = shared.damper.normalised(w, self.coefficient[w].lane(lane)) as f32;
             k += 1;
         }
         if shared.config.observation_mode == ObservationMode::Full {
-            for value in state {
-                row[k] = value as f32;
+            for value in &self.state {
+                row[k] = value.lane(lane) as f32;
                 k += 1;
             }
             for w in 0..W {
-                row[k] = (out.kinematics.wheel_displacement[w] - road[w]) as f32;
+                row[k] = (kin.wheel_displacement[w].lane(lane) - road[w].lane(lane)) as f32;
                 k += 1;
             }
         }
         if !row.iter().all(|v| v.is_finite()) {
             row.fill(0.0);
+        }
+    }
+
+    /// Write the observations of the lanes flagged in `lanes` (just reset), evaluating the
+    /// chunk's state where the sub-environments now are. `obs` holds the chunk's rows.
+    fn write_fresh_observations(
+        &self,
+        shared: &Shared<W, S>,
+        lanes: &[bool; LANES],
+        obs: &mut [f32],
+    ) {
+        if !lanes.iter().any(|l| *l) {
+            return;
+        }
+        let mut road = [L::splat(0.0); W];
+        for (lane, slot) in self.slots.iter().enumerate() {
+            let t = slot.physics_steps as f64 * shared.physics_dt;
+            let heights: [f64; W] = slot
+                .road
+                .under_wheels(slot.front_start + slot.speed * t, shared.wheelbase);
+            for w in 0..W {
+                road[w].set_lane(lane, heights[w]);
+            }
+        }
+        let (_, out) = shared.car.eval(&self.state, &self.coefficient, &road);
+        let obs_dim = shared.obs_dim;
+        for lane in 0..self.slots.len() {
+            if lanes[lane] {
+                self.write_observation(
+                    shared,
+                    lane,
+                    &out,
+                    &road,
+                    &mut obs[lane * obs_dim..(lane + 1) * obs_dim],
+                );
+            }
         }
     }
 
@@ -1035,8 +1062,55 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         }
     }
 
-    /// One control step of the whole chunk.
+    /// One control step of the whole chunk, compiled for the widest vector unit the processor
+    /// has (AVX-512, AVX2, or the baseline). Every variant performs the same IEEE operations in
+    /// the same order (no fused multiply-add is ever formed), so they agree bit for bit.
     fn step(&mut self, shared: &Shared<W, S>, io: ChunkIo<'_>, scratch: &mut SynthScratch) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+            {
+                // SAFETY: the features were just detected.
+                return unsafe { self.step_avx512(shared, io, scratch) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the feature was just detected.
+                return unsafe { self.step_avx2(shared, io, scratch) };
+            }
+        }
+        self.step_portable(shared, io, scratch)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
+    unsafe fn step_avx512(
+        &mut self,
+        shared: &Shared<W, S>,
+        io: ChunkIo<'_>,
+        scratch: &mut SynthScratch,
+    ) {
+        self.step_portable(shared, io, scratch)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn step_avx2(
+        &mut self,
+        shared: &Shared<W, S>,
+        io: ChunkIo<'_>,
+        scratch: &mut SynthScratch,
+    ) {
+        self.step_portable(shared, io, scratch)
+    }
+
+    #[inline(always)]
+    fn step_portable(
+        &mut self,
+        shared: &Shared<W, S>,
+        io: ChunkIo<'_>,
+        scratch: &mut SynthScratch,
+    ) {
         let ChunkIo {
             actions,
             obs,
@@ -1074,12 +1148,24 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         for lane in 0..active {
             let slot = &self.slots[lane];
             let t0 = slot.physics_steps as f64 * dt;
-            for (k, sample) in self.road_buffer.iter_mut().enumerate() {
-                let front = slot.front_start + slot.speed * (t0 + k as f64 * half_dt);
-                let heights: [f64; W] = slot.road.under_wheels(front, shared.wheelbase);
-                for w in 0..W {
-                    sample[w].set_lane(lane, heights[w]);
-                }
+            let ahead = t0 + PREFETCH_CONTROL_STEPS * config.control_dt;
+            slot.road.prefetch_under_wheels::<W>(
+                slot.front_start + slot.speed * ahead,
+                shared.wheelbase,
+            );
+            let front0 = slot.front_start + slot.speed * t0;
+            for w in 0..W {
+                let track = self
+                    .road_buffer
+                    .iter_mut()
+                    .map(|sample| &mut sample[w].0[lane]);
+                slot.road.walk_under_wheel(
+                    w,
+                    front0,
+                    slot.speed * half_dt,
+                    shared.wheelbase,
+                    track,
+                );
             }
         }
 
@@ -1091,31 +1177,34 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             held = shared.damper.respond(&mut self.coefficient, &command);
             let road0 = self.road_buffer[2 * sub];
             let (k1, out) = shared.car.eval(&self.state, &held, &road0);
-            let weighted =
+            let squares =
                 self.accumulator
                     .push(&shared.metrics, &out, self.state[0], pitch_of(&self.state));
-            terms[0] += weighted * weighted;
-            terms[1] += out.pitch_acc * out.pitch_acc;
-            for w in 0..W {
-                let ratio = out.tire_force[w] * shared.metrics.inv_static_load[w];
-                terms[2] += ratio * ratio;
-                let stroke = out.kinematics.stroke[w];
-                terms[3] += stroke * stroke * shared.inv_travel_sq;
+            for (term, square) in terms.iter_mut().zip(squares) {
+                *term += square;
             }
             let buffer = &self.road_buffer;
-            self.state = rk4_step(&self.state, &k1, dt, |s, stage| {
-                let road = match stage {
-                    StageTime::Mid => &buffer[2 * sub + 1],
-                    StageTime::End => &buffer[2 * sub + 2],
-                };
-                shared.car.derivative(s, &held, road)
-            });
+            self.state = rk4_step(
+                &self.state,
+                &k1,
+                dt,
+                #[inline(always)]
+                |s, stage| {
+                    let road = match stage {
+                        StageTime::Mid => &buffer[2 * sub + 1],
+                        StageTime::End => &buffer[2 * sub + 2],
+                    };
+                    shared.car.derivative(s, &held, road)
+                },
+            );
         }
         let (_, end) = shared
             .car
             .eval(&self.state, &held, &self.road_buffer[2 * substeps]);
 
         let inv_substeps = 1.0 / substeps as f64;
+        // The travel term is the stroke over the travel limit.
+        terms[3] = terms[3] * shared.inv_travel_sq;
         let mut lanes_to_reset = [false; LANES];
         for lane in 0..active {
             let slot = &mut self.slots[lane];
@@ -1144,7 +1233,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             info_mask[lane] = false;
             let done = terminated[lane] || truncated[lane];
             let row = &mut obs[lane * obs_dim..(lane + 1) * obs_dim];
-            self.write_observation(shared, lane, Some(&end), row);
+            self.write_observation(shared, lane, &end, &self.road_buffer[2 * substeps], row);
             if done {
                 self.write_info(shared, lane, &mut info[lane * n_info..(lane + 1) * n_info]);
                 info_mask[lane] = true;
@@ -1171,12 +1260,6 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             }
             let next_step = self.slots[lane].pending_reset;
             self.reset_lane(shared, lane, None, scratch);
-            self.write_observation(
-                shared,
-                lane,
-                None,
-                &mut obs[lane * obs_dim..(lane + 1) * obs_dim],
-            );
             if next_step {
                 // NEXT_STEP: this step only reset the sub-environment.
                 reward[lane] = 0.0;
@@ -1185,34 +1268,13 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 info_mask[lane] = false;
             }
         }
+        self.write_fresh_observations(shared, &lanes_to_reset, obs);
     }
 }
 
 #[inline(always)]
 fn pitch_of<const S: usize>(state: &[L; S]) -> L {
     if S == 8 { state[2] } else { L::splat(0.0) }
-}
-
-/// The outputs of one lane as scalars.
-fn lane_outputs<const W: usize>(o: &Outputs<L, W>, lane: usize) -> Outputs<f64, W> {
-    let pick = |a: &[L; W]| -> [f64; W] { std::array::from_fn(|w| a[w].lane(lane)) };
-    let k = &o.kinematics;
-    Outputs {
-        kinematics: crate::model::Kinematics {
-            body_velocity: pick(&k.body_velocity),
-            stroke_velocity: pick(&k.stroke_velocity),
-            stroke: pick(&k.stroke),
-            wheel_velocity: pick(&k.wheel_velocity),
-            wheel_displacement: pick(&k.wheel_displacement),
-        },
-        heave_acc: o.heave_acc.lane(lane),
-        pitch_acc: o.pitch_acc.lane(lane),
-        body_acc: pick(&o.body_acc),
-        wheel_acc: pick(&o.wheel_acc),
-        damper_force: pick(&o.damper_force),
-        tire_force: pick(&o.tire_force),
-        bump_stop_force: pick(&o.bump_stop_force),
-    }
 }
 
 /// An engine of either model.

@@ -51,9 +51,13 @@ impl<const W: usize> Damper<W> {
     /// Clip a command to the damper's range (a real damper saturates).
     #[inline(always)]
     pub fn clip<T: Real>(&self, command: &[T; W]) -> [T; W] {
-        std::array::from_fn(|w| {
-            command[w].clamp_to(T::splat(self.c_min[w]), T::splat(self.c_max[w]))
-        })
+        // Plain loops rather than `array::from_fn`, so that this inlines into the
+        // vector-unit-specific copies of the engine.
+        let mut clipped = *command;
+        for w in 0..W {
+            clipped[w] = command[w].clamp_to(T::splat(self.c_min[w]), T::splat(self.c_max[w]));
+        }
+        clipped
     }
 
     /// Advance the damper by one step under the (already clipped) command.
@@ -62,12 +66,13 @@ impl<const W: usize> Damper<W> {
     /// its end; the return value is the mean coefficient over the step, which the integrator holds.
     #[inline(always)]
     pub fn respond<T: Real>(&self, coefficient: &mut [T; W], command: &[T; W]) -> [T; W] {
-        std::array::from_fn(|w| {
+        let mut held = *command;
+        for w in 0..W {
             let gap = coefficient[w] - command[w];
-            let held = command[w] + gap * self.mean_retention;
+            held[w] = command[w] + gap * self.mean_retention;
             coefficient[w] = command[w] + gap * self.retention;
-            held
-        })
+        }
+        held
     }
 
     /// Normalise a coefficient to [0, 1] over [c_min, c_max] (0 if the range is empty).

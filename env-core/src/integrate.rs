@@ -26,15 +26,28 @@ pub fn rk4_step<T: Real, const S: usize>(
     dt: f64,
     mut derivative: impl FnMut(&[T; S], StageTime) -> [T; S],
 ) -> [T; S] {
+    // Plain loops rather than `array::from_fn`, so that everything inlines into the
+    // vector-unit-specific copies of the callers.
     let half = dt * 0.5;
     let sixth = dt / 6.0;
-    let s2: [T; S] = std::array::from_fn(|i| state[i] + k1[i] * half);
-    let k2 = derivative(&s2, StageTime::Mid);
-    let s3: [T; S] = std::array::from_fn(|i| state[i] + k2[i] * half);
-    let k3 = derivative(&s3, StageTime::Mid);
-    let s4: [T; S] = std::array::from_fn(|i| state[i] + k3[i] * dt);
-    let k4 = derivative(&s4, StageTime::End);
-    std::array::from_fn(|i| state[i] + (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * sixth)
+    let mut stage = *state;
+    for i in 0..S {
+        stage[i] = state[i] + k1[i] * half;
+    }
+    let k2 = derivative(&stage, StageTime::Mid);
+    for i in 0..S {
+        stage[i] = state[i] + k2[i] * half;
+    }
+    let k3 = derivative(&stage, StageTime::Mid);
+    for i in 0..S {
+        stage[i] = state[i] + k3[i] * dt;
+    }
+    let k4 = derivative(&stage, StageTime::End);
+    let mut next = *state;
+    for i in 0..S {
+        next[i] = state[i] + (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * sixth;
+    }
+    next
 }
 
 /// The value of the RK4 stability polynomial R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 at the

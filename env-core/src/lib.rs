@@ -5,6 +5,7 @@
 //! refer to it.
 
 pub mod batch;
+pub mod bench;
 pub mod config;
 pub mod control;
 pub mod damper;

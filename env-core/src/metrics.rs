@@ -236,19 +236,29 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
     }
 
     /// Add one sample: the outputs of an evaluation at the start of a step and the body heave
-    /// and pitch there. Returns the Wk-weighted heave acceleration of the sample.
+    /// and pitch there. Returns the sample's squares the reward is made of: the Wk-weighted heave
+    /// acceleration squared, the pitch acceleration squared, the sum over the wheels of the
+    /// dynamic tyre load ratio squared, and the sum of the stroke squared (m^2).
     #[inline(always)]
-    pub fn push(&mut self, k: &MetricConstants<W>, out: &Outputs<T, W>, heave: T, pitch: T) -> T {
+    pub fn push(
+        &mut self,
+        k: &MetricConstants<W>,
+        out: &Outputs<T, W>,
+        heave: T,
+        pitch: T,
+    ) -> [T; 4] {
         let one = T::splat(1.0);
         let zero = T::splat(0.0);
         self.samples += one;
         let a = out.heave_acc;
         self.sum_heave_acc_sq += a * a;
         self.peak_heave_acc = self.peak_heave_acc.max(a.abs());
-        self.sum_pitch_acc_sq += out.pitch_acc * out.pitch_acc;
+        let pitch_sq = out.pitch_acc * out.pitch_acc;
+        self.sum_pitch_acc_sq += pitch_sq;
         self.peak_pitch_acc = self.peak_pitch_acc.max(out.pitch_acc.abs());
         let weighted = k.wk.filter(&mut self.wk, a);
-        self.sum_weighted_heave_sq += weighted * weighted;
+        let weighted_sq = weighted * weighted;
+        self.sum_weighted_heave_sq += weighted_sq;
         let jerk = (a - self.previous_heave_acc) * (1.0 / k.dt);
         self.sum_jerk_sq += jerk * jerk * self.has_previous;
         self.previous_heave_acc = a;
@@ -256,23 +266,29 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
         self.peak_heave = self.peak_heave.max(heave.abs());
         self.peak_pitch = self.peak_pitch.max(pitch.abs());
         let mut power = zero;
+        let mut tyre_sq = zero;
+        let mut stroke_sq = zero;
         for w in 0..W {
             let wa = out.wheel_acc[w];
             self.sum_wheel_acc_sq[w] += wa * wa;
             self.peak_wheel_acc[w] = self.peak_wheel_acc[w].max(wa.abs());
             let ratio = out.tire_force[w] * k.inv_static_load[w];
-            self.sum_tire_ratio_sq[w] += ratio * ratio;
+            let ratio_sq = ratio * ratio;
+            self.sum_tire_ratio_sq[w] += ratio_sq;
+            tyre_sq += ratio_sq;
             self.liftoff_samples[w] +=
                 T::select(out.tire_force[w].le(T::splat(-k.static_load[w])), one, zero);
             let stroke = out.kinematics.stroke[w];
-            self.sum_stroke_sq[w] += stroke * stroke;
+            let square = stroke * stroke;
+            self.sum_stroke_sq[w] += square;
+            stroke_sq += square;
             self.peak_stroke[w] = self.peak_stroke[w].max(stroke.abs());
             self.overtravel_samples[w] +=
                 T::select(stroke.abs().gt(T::splat(k.travel_limit)), one, zero);
             power += out.damper_force[w] * out.kinematics.stroke_velocity[w];
         }
         self.dissipated_energy += power * k.dt;
-        weighted
+        [weighted_sq, pitch_sq, tyre_sq, stroke_sq]
     }
 
     /// The metrics of lane `lane`.

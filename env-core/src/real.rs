@@ -68,11 +68,8 @@ pub trait Real:
     fn clamp_to(self, lo: Self, hi: Self) -> Self {
         self.max(lo).min(hi)
     }
-    /// Absolute value.
-    #[inline(always)]
-    fn abs(self) -> Self {
-        Self::select(self.lt(Self::splat(0.0)), -self, self)
-    }
+    /// Absolute value (clears the sign bit).
+    fn abs(self) -> Self;
 }
 
 impl Real for f64 {
@@ -118,6 +115,10 @@ impl Real for f64 {
     #[inline(always)]
     fn select(mask: bool, a: Self, b: Self) -> Self {
         if mask { a } else { b }
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f64::abs(self)
     }
 }
 
@@ -249,6 +250,14 @@ impl<const L: usize> Real for Lanes<L> {
         let mut out = [0.0; L];
         for i in 0..L {
             out[i] = if mask[i] { a.0[i] } else { b.0[i] };
+        }
+        Self(out)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        let mut out = [0.0; L];
+        for i in 0..L {
+            out[i] = self.0[i].abs();
         }
         Self(out)
     }

@@ -208,13 +208,19 @@ fn run<const W: usize, const S: usize>(
         }
         body_acc_sensor = out.body_acc;
         if k + 1 < samples {
-            state = rk4_step(&state, &k1, dt, |s, stage| {
-                let tt = match stage {
-                    StageTime::Mid => t + 0.5 * dt,
-                    StageTime::End => t + dt,
-                };
-                car.derivative(s, &held, &road_at(tt))
-            });
+            state = rk4_step(
+                &state,
+                &k1,
+                dt,
+                #[inline(always)]
+                |s, stage| {
+                    let tt = match stage {
+                        StageTime::Mid => t + 0.5 * dt,
+                        StageTime::End => t + dt,
+                    };
+                    car.derivative(s, &held, &road_at(tt))
+                },
+            );
             if !state.iter().all(|x| x.is_finite()) {
                 return Err(Error::invalid(
                     "dt",

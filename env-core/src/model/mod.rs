@@ -233,6 +233,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         let zero = T::splat(0.0);
         let limit = self.options.travel_limit;
         let bump_stop_stiffness = self.options.bump_stop_stiffness;
+        let has_bump_stop = bump_stop_stiffness > 0.0;
         let mut heave_force = zero;
         let mut pitch_moment = zero;
         let mut out = Outputs {
@@ -250,8 +251,11 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             // F_d = c_d * V_rel (eqs 2.6, 2.21, 2.22).
             let damper = c[w] * kin.stroke_velocity[w];
             // Bump stop: a stiff spring acting on the stroke beyond +/- travel_limit.
-            let excess = (stroke - limit).max(zero) + (stroke + limit).min(zero);
-            let bump_stop = excess * bump_stop_stiffness;
+            let bump_stop = if has_bump_stop {
+                ((stroke - limit).max(zero) + (stroke + limit).min(zero)) * bump_stop_stiffness
+            } else {
+                zero
+            };
             // Total force the suspension exerts, pushing body and wheel apart when positive:
             // k_s*D_rel + F_d (+ bump stop), the suspension terms of eqs 2.4-2.5 and 2.17-2.20.
             let force = stroke * self.spring_stiffness[w] + damper + bump_stop;

@@ -65,15 +65,90 @@ impl SampledProfile {
         self.heights().len() as f64 * self.dx
     }
 
+    /// Sample index and fraction of the way to the next sample at distance `x`, wrapped into
+    /// one period.
+    #[inline(always)]
+    fn locate(&self, x: f64) -> (usize, f64) {
+        let n = self.heights.len() - 1;
+        let mut u = x * self.inv_dx;
+        if !(u >= 0.0 && u < n as f64) {
+            // Only past the end of the synthesised length (or before its start).
+            u = u.rem_euclid(n as f64);
+        }
+        let i = (u as usize).min(n - 1);
+        (i, u - i as f64)
+    }
+
     /// Height (m) at distance `x` (m), wrapping periodically.
     #[inline]
     pub fn height_at(&self, x: f64) -> f64 {
-        let n = self.heights.len() - 1;
-        let u = (x * self.inv_dx).rem_euclid(n as f64);
-        let i = (u as usize).min(n - 1);
-        let frac = u - i as f64;
+        let (i, frac) = self.locate(x);
         let h0 = self.heights[i];
         h0 + frac * (self.heights[i + 1] - h0)
+    }
+
+    /// Write the heights at `x0 + k * step` (step >= 0, less than the period) into the
+    /// successive slots of `out`, walking along the samples instead of locating each position
+    /// afresh.
+    #[inline(always)]
+    pub fn walk_into<'a>(
+        &self,
+        x0: f64,
+        step: f64,
+        out: impl ExactSizeIterator<Item = &'a mut f64>,
+    ) {
+        let heights = &self.heights[..];
+        let n = heights.len() - 1;
+        let (mut i, mut frac) = self.locate(x0);
+        let advance = step * self.inv_dx;
+        // Samples the walk moves across, plus a margin for rounding.
+        let span = (frac + advance * out.len() as f64) as usize + 2;
+        if advance < 1.0 && i + span < n {
+            // The common case: no wrap-around, at most one sample per step.
+            let window = &heights[i..=i + span];
+            let mut j = 0;
+            for height in out {
+                debug_assert!(j + 1 < window.len());
+                // SAFETY: j grows by at most one per output and by floor(frac + advance * len)
+                // <= span - 2 in all, so j + 1 <= span - 1 < window.len().
+                let (h0, h1) = unsafe { (*window.get_unchecked(j), *window.get_unchecked(j + 1)) };
+                *height = h0 + frac * (h1 - h0);
+                frac += advance;
+                let crossed = frac >= 1.0;
+                frac -= if crossed { 1.0 } else { 0.0 };
+                j += usize::from(crossed);
+            }
+            return;
+        }
+        for height in out {
+            let pair = &heights[i..i + 2];
+            *height = pair[0] + frac * (pair[1] - pair[0]);
+            frac += advance;
+            while frac >= 1.0 {
+                frac -= 1.0;
+                i += 1;
+                if i == n {
+                    i = 0;
+                }
+            }
+        }
+    }
+
+    /// Hint the processor to fetch the samples around `x` into cache (a no-op where there is
+    /// no prefetch instruction). The engine asks for the road a few control steps ahead, since
+    /// each sub-environment reads its own road sequentially, a stream the hardware prefetcher
+    /// cannot follow among hundreds of others.
+    #[inline]
+    pub fn prefetch(&self, x: f64) {
+        let (i, _) = self.locate(x);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `i` is in bounds; a prefetch neither reads nor writes architecturally.
+        unsafe {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            _mm_prefetch::<_MM_HINT_T0>(self.heights.as_ptr().add(i) as *const i8);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = i;
     }
 }
 
@@ -105,6 +180,39 @@ impl RoadProfile {
         match self {
             Self::Sampled(_) => wheelbase,
             _ => 0.0,
+        }
+    }
+
+    /// Write the road heights under wheel `wheel` when the front wheel is at
+    /// `front0 + k * step` into the successive slots of `out` (the rear wheel is `wheelbase`
+    /// behind the front one).
+    #[inline(always)]
+    pub fn walk_under_wheel<'a>(
+        &self,
+        wheel: usize,
+        front0: f64,
+        step: f64,
+        wheelbase: f64,
+        out: impl ExactSizeIterator<Item = &'a mut f64>,
+    ) {
+        let x0 = front0 - wheel as f64 * wheelbase;
+        match self {
+            Self::Sampled(p) => p.walk_into(x0, step, out),
+            _ => {
+                for (k, height) in out.enumerate() {
+                    *height = self.height_at(x0 + k as f64 * step);
+                }
+            }
+        }
+    }
+
+    /// Prefetch the road under the `W` wheels when the front wheel is at `front` (m).
+    #[inline]
+    pub fn prefetch_under_wheels<const W: usize>(&self, front: f64, wheelbase: f64) {
+        if let Self::Sampled(p) = self {
+            for w in 0..W {
+                p.prefetch(front - w as f64 * wheelbase);
+            }
         }
     }
 
@@ -235,6 +343,20 @@ mod tests {
             let now = road.under_wheels::<2>(start + speed * t, wheelbase);
             let earlier = road.under_wheels::<2>(start + speed * (t - delay), wheelbase);
             assert!((now[1] - earlier[0]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn walking_matches_locating() {
+        let p =
+            SampledProfile::from_heights((0..40).map(|i| (i as f64 * 0.37).sin()).collect(), 0.05);
+        let road = RoadProfile::Sampled(p.clone());
+        let (x0, step) = (1.93, 0.0083);
+        let mut out = vec![0.0; 300];
+        road.walk_under_wheel(1, x0, step, 0.2, out.iter_mut());
+        for (k, h) in out.iter().enumerate() {
+            let direct = p.height_at(x0 - 0.2 + k as f64 * step);
+            assert!((h - direct).abs() < 1e-12, "sample {k}: {h} vs {direct}");
         }
     }
 
