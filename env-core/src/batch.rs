@@ -12,8 +12,6 @@
 //! negative weighted sum of the mean squared comfort, road-holding and travel terms over the
 //! substeps.
 
-use rayon::prelude::*;
-
 use crate::damper::Damper;
 use crate::error::{Error, Result};
 use crate::integrate::{StageTime, rk4_step};
@@ -520,10 +518,12 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                 }
             })
             .collect();
+        // The calling thread works too, so the pool holds the other num_threads - 1.
         let pool = if num_threads > 1 {
             Some(
                 rayon::ThreadPoolBuilder::new()
-                    .num_threads(num_threads)
+                    .num_threads(num_threads - 1)
+                    .thread_name(|i| format!("suspension-gym-{i}"))
                     .build()
                     .map_err(|e| {
                         Error::invalid("num_threads", format!("cannot start the thread pool: {e}"))
@@ -599,49 +599,42 @@ impl<const W: usize, const S: usize> Engine<W, S> {
             shared,
             chunks,
             pool,
+            num_threads,
             ..
         } = self;
         let shared = &*shared;
         let obs_dim = shared.obs_dim;
-        let work =
-            |c: usize, chunk: &mut Chunk<W, S>, obs: &mut [f32], scratch: &mut SynthScratch| {
-                let mut reset = [false; LANES];
-                for lane in 0..chunk.slots.len() {
-                    let i = c * LANES + lane;
-                    if mask.is_some_and(|m| !m[i]) {
-                        continue;
-                    }
-                    let seed = match seeds {
-                        Seeds::Continue => None,
-                        Seeds::Base(b) => Some(b.wrapping_add(i as u64)),
-                        Seeds::PerEnv(s) => Some(s[i]),
-                    };
-                    chunk.reset_lane(shared, lane, seed, scratch);
-                    reset[lane] = true;
-                }
-                chunk.write_fresh_observations(shared, &reset, obs);
-            };
-        match pool {
-            Some(pool) if chunks.len() > 1 => pool.install(|| {
-                chunks
-                    .par_iter_mut()
-                    .zip(obs.par_chunks_mut(LANES * obs_dim))
-                    .enumerate()
-                    .for_each_init(SynthScratch::default, |scratch, (c, (chunk, obs))| {
-                        work(c, chunk, obs, scratch)
-                    })
-            }),
-            _ => {
-                let mut scratch = SynthScratch::default();
+        let per = chunks.len().div_ceil(*num_threads);
+        let parts = chunks
+            .chunks_mut(per)
+            .zip(obs.chunks_mut(per * LANES * obs_dim))
+            .enumerate();
+        run_parts(pool.as_ref(), parts, |(part, (chunks, obs))| {
+            with_scratch(|scratch| {
                 for (c, (chunk, obs)) in chunks
                     .iter_mut()
                     .zip(obs.chunks_mut(LANES * obs_dim))
                     .enumerate()
                 {
-                    work(c, chunk, obs, &mut scratch);
+                    let first = (part * per + c) * LANES;
+                    let mut reset = [false; LANES];
+                    for lane in 0..chunk.slots.len() {
+                        let i = first + lane;
+                        if mask.is_some_and(|m| !m[i]) {
+                            continue;
+                        }
+                        let seed = match seeds {
+                            Seeds::Continue => None,
+                            Seeds::Base(b) => Some(b.wrapping_add(i as u64)),
+                            Seeds::PerEnv(s) => Some(s[i]),
+                        };
+                        chunk.reset_lane(shared, lane, seed, scratch);
+                        reset[lane] = true;
+                    }
+                    chunk.write_fresh_observations(shared, &reset, obs);
                 }
-            }
-        }
+            })
+        });
         Ok(())
     }
 
@@ -706,6 +699,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
             shared,
             chunks,
             pool,
+            num_threads,
             ..
         } = self;
         let shared = &*shared;
@@ -718,63 +712,34 @@ impl<const W: usize, const S: usize> Engine<W, S> {
             info_mask,
             final_obs,
         } = out;
-        match pool {
-            Some(pool) if chunks.len() > 1 => pool.install(|| {
-                chunks
-                    .par_iter_mut()
-                    .zip(actions.par_chunks(LANES * W))
-                    .zip(obs.par_chunks_mut(LANES * obs_dim))
-                    .zip(reward.par_chunks_mut(LANES))
-                    .zip(terminated.par_chunks_mut(LANES))
-                    .zip(truncated.par_chunks_mut(LANES))
-                    .zip(info.par_chunks_mut(LANES * n_info))
-                    .zip(info_mask.par_chunks_mut(LANES))
-                    .zip(final_obs.par_chunks_mut(LANES * obs_dim))
-                    .with_min_len(4)
-                    .for_each_init(
-                        SynthScratch::default,
-                        |scratch, ((((((((c, a), o), r), te), tr), i), m), f)| {
-                            let io = ChunkIo {
-                                actions: a,
-                                obs: o,
-                                reward: r,
-                                terminated: te,
-                                truncated: tr,
-                                info: i,
-                                info_mask: m,
-                                final_obs: f,
-                            };
-                            c.step(shared, io, scratch)
-                        },
-                    )
-            }),
-            _ => {
-                let mut scratch = SynthScratch::default();
-                let zipped = chunks
-                    .iter_mut()
-                    .zip(actions.chunks(LANES * W))
-                    .zip(obs.chunks_mut(LANES * obs_dim))
-                    .zip(reward.chunks_mut(LANES))
-                    .zip(terminated.chunks_mut(LANES))
-                    .zip(truncated.chunks_mut(LANES))
-                    .zip(info.chunks_mut(LANES * n_info))
-                    .zip(info_mask.chunks_mut(LANES))
-                    .zip(final_obs.chunks_mut(LANES * obs_dim));
-                for ((((((((c, a), o), r), te), tr), i), m), f) in zipped {
-                    let io = ChunkIo {
-                        actions: a,
-                        obs: o,
-                        reward: r,
-                        terminated: te,
-                        truncated: tr,
-                        info: i,
-                        info_mask: m,
-                        final_obs: f,
-                    };
-                    c.step(shared, io, &mut scratch);
-                }
-            }
-        }
+        let per = chunks.len().div_ceil(*num_threads);
+        let parts = chunks
+            .chunks_mut(per)
+            .zip(actions.chunks(per * LANES * W))
+            .zip(obs.chunks_mut(per * LANES * obs_dim))
+            .zip(reward.chunks_mut(per * LANES))
+            .zip(terminated.chunks_mut(per * LANES))
+            .zip(truncated.chunks_mut(per * LANES))
+            .zip(info.chunks_mut(per * LANES * n_info))
+            .zip(info_mask.chunks_mut(per * LANES))
+            .zip(final_obs.chunks_mut(per * LANES * obs_dim));
+        run_parts(
+            pool.as_ref(),
+            parts,
+            |((((((((c, a), o), r), te), tr), i), m), f)| {
+                let io = ChunkIo {
+                    actions: a,
+                    obs: o,
+                    reward: r,
+                    terminated: te,
+                    truncated: tr,
+                    info: i,
+                    info_mask: m,
+                    final_obs: f,
+                };
+                with_scratch(|scratch| step_chunks(shared, c, io, scratch));
+            },
+        );
         Ok(())
     }
 }
@@ -885,6 +850,83 @@ impl<const W: usize, const S: usize> Engine<W, S> {
 
 const STATE_MAGIC: u64 = 0x5347_594d_0000_0001;
 
+/// Step consecutive chunks with their slices of the step's buffers.
+fn step_chunks<const W: usize, const S: usize>(
+    shared: &Shared<W, S>,
+    chunks: &mut [Chunk<W, S>],
+    io: ChunkIo<'_>,
+    scratch: &mut SynthScratch,
+) {
+    let (obs_dim, n_info) = (shared.obs_dim, shared.n_info);
+    let ChunkIo {
+        actions,
+        obs,
+        reward,
+        terminated,
+        truncated,
+        info,
+        info_mask,
+        final_obs,
+    } = io;
+    let zipped = chunks
+        .iter_mut()
+        .zip(actions.chunks(LANES * W))
+        .zip(obs.chunks_mut(LANES * obs_dim))
+        .zip(reward.chunks_mut(LANES))
+        .zip(terminated.chunks_mut(LANES))
+        .zip(truncated.chunks_mut(LANES))
+        .zip(info.chunks_mut(LANES * n_info))
+        .zip(info_mask.chunks_mut(LANES))
+        .zip(final_obs.chunks_mut(LANES * obs_dim));
+    for ((((((((c, a), o), r), te), tr), i), m), f) in zipped {
+        let io = ChunkIo {
+            actions: a,
+            obs: o,
+            reward: r,
+            terminated: te,
+            truncated: tr,
+            info: i,
+            info_mask: m,
+            final_obs: f,
+        };
+        c.step(shared, io, scratch);
+    }
+}
+
+/// Run `work` on every part: the calling thread takes the first part and the pool's workers
+/// the others, so that a step costs one hand-over to the workers and no wait for a sleeping
+/// caller. Without a pool, everything runs here.
+fn run_parts<I: Send>(
+    pool: Option<&rayon::ThreadPool>,
+    parts: impl Iterator<Item = I>,
+    work: impl Fn(I) + Sync,
+) {
+    match pool {
+        None => parts.for_each(work),
+        Some(pool) => pool.in_place_scope(|scope| {
+            let mut parts = parts;
+            let first = parts.next();
+            let work = &work;
+            for part in parts {
+                scope.spawn(move |_| work(part));
+            }
+            if let Some(part) = first {
+                work(part);
+            }
+        }),
+    }
+}
+
+thread_local! {
+    /// Working memory of road synthesis, one per thread (reused across resets).
+    static SCRATCH: std::cell::RefCell<SynthScratch> = std::cell::RefCell::new(SynthScratch::default());
+}
+
+/// Run `f` with this thread's synthesis scratch.
+fn with_scratch<R>(f: impl FnOnce(&mut SynthScratch) -> R) -> R {
+    SCRATCH.with(|cell| f(&mut cell.borrow_mut()))
+}
+
 /// A chunk's slices of the step's inputs and outputs (see [`StepBuffers`]).
 struct ChunkIo<'a> {
     actions: &'a [f32],
@@ -958,6 +1000,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
 
     /// Write the observation of `lane` from the evaluation `out` of the chunk's current state
     /// (with the coefficients in effect) over the road heights `road` under the tyres.
+    #[inline(always)]
     fn write_observation(
         &self,
         shared: &Shared<W, S>,
@@ -968,30 +1011,26 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
     ) {
         let kin = &out.kinematics;
         let mut k = 0;
+        let mut put = |value: f64| {
+            row[k] = value as f32;
+            k += 1;
+        };
         for w in 0..W {
-            for value in [
-                kin.body_velocity[w],
-                kin.stroke_velocity[w],
-                kin.stroke[w],
-                kin.wheel_velocity[w],
-                out.body_acc[w],
-            ] {
-                row[k] = value.lane(lane) as f32;
-                k += 1;
-            }
+            put(kin.body_velocity[w].0[lane]);
+            put(kin.stroke_velocity[w].0[lane]);
+            put(kin.stroke[w].0[lane]);
+            put(kin.wheel_velocity[w].0[lane]);
+            put(out.body_acc[w].0[lane]);
         }
         for w in 0..W {
-            row[k] = shared.damper.normalised(w, self.coefficient[w].lane(lane)) as f32;
-            k += 1;
+            put(shared.damper.normalised(w, self.coefficient[w].0[lane]));
         }
         if shared.config.observation_mode == ObservationMode::Full {
             for value in &self.state {
-                row[k] = value.lane(lane) as f32;
-                k += 1;
+                put(value.0[lane]);
             }
             for w in 0..W {
-                row[k] = (kin.wheel_displacement[w].lane(lane) - road[w].lane(lane)) as f32;
-                k += 1;
+                put(kin.wheel_displacement[w].0[lane] - road[w].0[lane]);
             }
         }
         if !row.iter().all(|v| v.is_finite()) {
@@ -1059,6 +1098,90 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         ]);
         for (r, v) in row.iter_mut().zip(values) {
             *r = if v.is_finite() { v } else { f64::NAN };
+        }
+    }
+
+    /// Fill `road_buffer` with the road heights under every wheel of every lane at the stage
+    /// times of the coming control step. Sampled roads are read through one window per lane,
+    /// all lanes together, each height computed independently of the previous one (no
+    /// loop-carried dependency); other roads, and windows that wrap around, lane by lane.
+    #[inline(always)]
+    fn sample_road(&mut self, shared: &Shared<W, S>) {
+        const NO_ROAD: [f64; 2] = [0.0; 2];
+        let active = self.slots.len();
+        let count = self.road_buffer.len();
+        let half_dt = 0.5 * shared.physics_dt;
+        for lane in 0..active {
+            let slot = &self.slots[lane];
+            let ahead = (slot.physics_steps as f64 * shared.physics_dt)
+                + PREFETCH_CONTROL_STEPS * shared.config.control_dt;
+            slot.road.prefetch_under_wheels::<1>(
+                slot.front_start + slot.speed * ahead,
+                shared.wheelbase,
+            );
+        }
+        for w in 0..W {
+            let mut windows: [&[f64]; LANES] = [&NO_ROAD; LANES];
+            let mut start = [0.0; LANES];
+            let mut advance = [0.0; LANES];
+            let mut by_lane = [false; LANES];
+            for lane in 0..active {
+                let slot = &self.slots[lane];
+                let front0 =
+                    slot.front_start + slot.speed * (slot.physics_steps as f64 * shared.physics_dt);
+                let x0 = front0 - w as f64 * shared.wheelbase;
+                let step = slot.speed * half_dt;
+                match &slot.road {
+                    RoadProfile::Sampled(p) => match p.window(x0, step, count) {
+                        Some((window, u0, du)) => {
+                            (windows[lane], start[lane], advance[lane]) = (window, u0, du)
+                        }
+                        None => by_lane[lane] = true,
+                    },
+                    _ => by_lane[lane] = true,
+                }
+            }
+            let last: [usize; LANES] = std::array::from_fn(|lane| windows[lane].len() - 2);
+            for (k, sample) in self.road_buffer.iter_mut().enumerate() {
+                // Separate passes, so that the position and interpolation arithmetic run across
+                // the lanes at once and only the loads go lane by lane.
+                let mut u = [0.0; LANES];
+                let mut j = [0usize; LANES];
+                for lane in 0..LANES {
+                    u[lane] = start[lane] + k as f64 * advance[lane];
+                    // `window` covers every u of this step (SampledProfile::window).
+                    j[lane] = (u[lane] as usize).min(last[lane]);
+                }
+                let mut h0 = [0.0; LANES];
+                let mut h1 = [0.0; LANES];
+                for lane in 0..LANES {
+                    h0[lane] = windows[lane][j[lane]];
+                    h1[lane] = windows[lane][j[lane] + 1];
+                }
+                let mut heights = [0.0; LANES];
+                for lane in 0..LANES {
+                    heights[lane] = h0[lane] + (u[lane] - j[lane] as f64) * (h1[lane] - h0[lane]);
+                }
+                sample[w] = Lanes(heights);
+            }
+            for lane in 0..active {
+                if by_lane[lane] {
+                    let slot = &self.slots[lane];
+                    let front0 = slot.front_start
+                        + slot.speed * (slot.physics_steps as f64 * shared.physics_dt);
+                    let track = self
+                        .road_buffer
+                        .iter_mut()
+                        .map(|sample| &mut sample[w].0[lane]);
+                    slot.road.walk_under_wheel(
+                        w,
+                        front0,
+                        slot.speed * half_dt,
+                        shared.wheelbase,
+                        track,
+                    );
+                }
+            }
         }
     }
 
@@ -1144,30 +1267,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let command = shared.damper.clip(&command);
 
         // Road heights under the tyres at every stage time of the control step.
-        let half_dt = 0.5 * dt;
-        for lane in 0..active {
-            let slot = &self.slots[lane];
-            let t0 = slot.physics_steps as f64 * dt;
-            let ahead = t0 + PREFETCH_CONTROL_STEPS * config.control_dt;
-            slot.road.prefetch_under_wheels::<W>(
-                slot.front_start + slot.speed * ahead,
-                shared.wheelbase,
-            );
-            let front0 = slot.front_start + slot.speed * t0;
-            for w in 0..W {
-                let track = self
-                    .road_buffer
-                    .iter_mut()
-                    .map(|sample| &mut sample[w].0[lane]);
-                slot.road.walk_under_wheel(
-                    w,
-                    front0,
-                    slot.speed * half_dt,
-                    shared.wheelbase,
-                    track,
-                );
-            }
-        }
+        self.sample_road(shared);
 
         // Integrate.
         let zero = L::splat(0.0);
@@ -1202,6 +1302,10 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             .car
             .eval(&self.state, &held, &self.road_buffer[2 * substeps]);
 
+        let mut state_sum = L::splat(0.0);
+        for value in &self.state {
+            state_sum += *value;
+        }
         let inv_substeps = 1.0 / substeps as f64;
         // The travel term is the stroke over the travel limit.
         terms[3] = terms[3] * shared.inv_travel_sq;
@@ -1214,7 +1318,9 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             }
             slot.physics_steps += substeps as u64;
             slot.steps += 1;
-            let finite = (0..S).all(|k| self.state[k].lane(lane).is_finite());
+            // Any NaN or infinity in the state makes the sum non-finite (so would a sum beyond
+            // 1e308, far past anything physical).
+            let finite = state_sum.0[lane].is_finite();
             let mut r = 0.0;
             for (term, weight) in shared.weights.iter().enumerate() {
                 let value = -weight * terms[term].lane(lane) * inv_substeps;

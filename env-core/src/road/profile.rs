@@ -134,13 +134,28 @@ impl SampledProfile {
         }
     }
 
+    /// The samples that positions `x0 + k * step`, k in 0..count, fall between, as a window
+    /// starting at the sample before `x0`, with the position of `x0` in it and the advance per
+    /// step, both in samples: the height at step k interpolates `window` at `u0 + k * du`.
+    /// `None` if the positions wrap around the end of the profile.
+    #[inline(always)]
+    pub fn window(&self, x0: f64, step: f64, count: usize) -> Option<(&[f64], f64, f64)> {
+        let n = self.heights.len() - 1;
+        let (i, u0) = self.locate(x0);
+        let du = step * self.inv_dx;
+        // The last position's sample, plus one for interpolation and one for rounding.
+        let last = i + (u0 + du * count.saturating_sub(1) as f64) as usize + 2;
+        (du >= 0.0 && last <= n).then(|| (&self.heights[i..=last], u0, du))
+    }
+
     /// Hint the processor to fetch the samples around `x` into cache (a no-op where there is
     /// no prefetch instruction). The engine asks for the road a few control steps ahead, since
     /// each sub-environment reads its own road sequentially, a stream the hardware prefetcher
     /// cannot follow among hundreds of others.
     #[inline]
     pub fn prefetch(&self, x: f64) {
-        let (i, _) = self.locate(x);
+        // No wrap-around here: past the end the hint is simply wasted.
+        let i = ((x * self.inv_dx) as usize).min(self.heights.len() - 1);
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `i` is in bounds; a prefetch neither reads nor writes architecturally.
         unsafe {
@@ -344,6 +359,23 @@ mod tests {
             let earlier = road.under_wheels::<2>(start + speed * (t - delay), wheelbase);
             assert!((now[1] - earlier[0]).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn windows_hold_every_position() {
+        let p =
+            SampledProfile::from_heights((0..400).map(|i| (i as f64 * 0.37).sin()).collect(), 0.05);
+        let (x0, step, count) = (3.17, 0.0083, 21);
+        let (window, u0, du) = p.window(x0, step, count).unwrap();
+        for k in 0..count {
+            let u = u0 + k as f64 * du;
+            let j = u as usize;
+            assert!(j + 1 < window.len());
+            let h = window[j] + (u - j as f64) * (window[j + 1] - window[j]);
+            assert!((h - p.height_at(x0 + k as f64 * step)).abs() < 1e-12);
+        }
+        // Near the end of the profile the positions wrap: no window.
+        assert!(p.window(p.period() - 0.01, step, count).is_none());
     }
 
     #[test]
