@@ -3,7 +3,7 @@
 //! A batch of N independent sub-environments is stored in chunks of [`LANES`] environments in
 //! structure-of-arrays form ([`Lanes`] per state entry), so that the equations of motion, the
 //! damper, the reward and the metrics of a whole chunk are one vectorisable pass. Chunks are
-//! stepped in parallel over a rayon pool. A single environment is a batch of one, so it runs
+//! stepped in parallel, one contiguous share per thread (see [`crate::pool`]). A single environment is a batch of one, so it runs
 //! the very same arithmetic: sub-environment i of a batch seeded s is bit for bit the single
 //! environment seeded s + i, whatever the thread count or the chunking.
 //!
@@ -18,6 +18,7 @@ use crate::integrate::{StageTime, rk4_step};
 use crate::metrics::{Accumulator, MetricConstants, WkFilter};
 use crate::model::{ModelOptions, Outputs, Vehicle};
 use crate::params::{ModelKind, VehicleParams};
+use crate::pool::SpinPool;
 use crate::random::{EnvRng, load_rng, rng_from_seed, save_rng, uniform_index, uniform_range};
 use crate::real::{Lanes, Real};
 use crate::road::{Bump, Iso8608, RoadGenerator, RoadProfile, RoadSpec, SynthScratch};
@@ -411,7 +412,7 @@ pub struct Engine<const W: usize, const S: usize> {
     shared: Shared<W, S>,
     chunks: Vec<Chunk<W, S>>,
     n_envs: usize,
-    pool: Option<rayon::ThreadPool>,
+    pool: Option<SpinPool>,
     num_threads: usize,
 }
 
@@ -520,15 +521,12 @@ impl<const W: usize, const S: usize> Engine<W, S> {
             .collect();
         // The calling thread works too, so the pool holds the other num_threads - 1.
         let pool = if num_threads > 1 {
-            Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(num_threads - 1)
-                    .thread_name(|i| format!("suspension-gym-{i}"))
-                    .build()
-                    .map_err(|e| {
-                        Error::invalid("num_threads", format!("cannot start the thread pool: {e}"))
-                    })?,
-            )
+            Some(SpinPool::new(num_threads - 1).map_err(|e| {
+                Error::invalid(
+                    "num_threads",
+                    format!("cannot start the worker threads: {e}"),
+                )
+            })?)
         } else {
             None
         };
@@ -893,27 +891,26 @@ fn step_chunks<const W: usize, const S: usize>(
     }
 }
 
-/// Run `work` on every part: the calling thread takes the first part and the pool's workers
-/// the others, so that a step costs one hand-over to the workers and no wait for a sleeping
-/// caller. Without a pool, everything runs here.
+/// Run `work` on every part, the calling thread taking the first and the pool's workers the
+/// others. Without a pool, everything runs here.
 fn run_parts<I: Send>(
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&SpinPool>,
     parts: impl Iterator<Item = I>,
     work: impl Fn(I) + Sync,
 ) {
     match pool {
         None => parts.for_each(work),
-        Some(pool) => pool.in_place_scope(|scope| {
-            let mut parts = parts;
-            let first = parts.next();
-            let work = &work;
-            for part in parts {
-                scope.spawn(move |_| work(part));
-            }
-            if let Some(part) = first {
-                work(part);
-            }
-        }),
+        Some(pool) => {
+            // One slot per part (a handful per step), from which each thread takes its own.
+            let slots: Vec<std::sync::Mutex<Option<I>>> =
+                parts.map(|p| std::sync::Mutex::new(Some(p))).collect();
+            pool.run(slots.len(), &|p| {
+                let part = slots[p].lock().unwrap_or_else(|e| e.into_inner()).take();
+                if let Some(part) = part {
+                    work(part);
+                }
+            });
+        }
     }
 }
 

@@ -14,6 +14,7 @@ pub mod integrate;
 pub mod metrics;
 pub mod model;
 pub mod params;
+pub mod pool;
 pub mod random;
 pub mod real;
 pub mod road;
