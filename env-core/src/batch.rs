@@ -385,8 +385,6 @@ struct Chunk<const W: usize, const S: usize> {
     coefficient: [L; W],
     accumulator: Accumulator<L, W>,
     slots: Vec<Slot>,
-    /// Road heights under each wheel at every stage time of a control step.
-    road_buffer: Vec<[L; W]>,
 }
 
 /// Immutable data shared by all chunks.
@@ -515,7 +513,6 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     coefficient: std::array::from_fn(|w| L::splat(shared.damper.c_min[w])),
                     accumulator: Accumulator::new(),
                     slots,
-                    road_buffer: vec![[L::splat(0.0); W]; 2 * shared.config.substeps + 1],
                 }
             })
             .collect();
@@ -917,6 +914,9 @@ fn run_parts<I: Send>(
 thread_local! {
     /// Working memory of road synthesis, one per thread (reused across resets).
     static SCRATCH: std::cell::RefCell<SynthScratch> = std::cell::RefCell::new(SynthScratch::default());
+    /// The road under the wheels at the stage times of one chunk's control step, one per
+    /// thread (reused by every chunk and step; it stays in cache).
+    static ROAD: std::cell::RefCell<Vec<L>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Run `f` with this thread's synthesis scratch.
@@ -1103,16 +1103,16 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
     /// all lanes together, each height computed independently of the previous one (no
     /// loop-carried dependency); other roads, and windows that wrap around, lane by lane.
     #[inline(always)]
-    fn sample_road(&mut self, shared: &Shared<W, S>) {
+    fn sample_road(&self, shared: &Shared<W, S>, road_buffer: &mut [L]) {
         const NO_ROAD: [f64; 2] = [0.0; 2];
         let active = self.slots.len();
-        let count = self.road_buffer.len();
+        let count = road_buffer.len() / W;
         let half_dt = 0.5 * shared.physics_dt;
         for lane in 0..active {
             let slot = &self.slots[lane];
             let ahead = (slot.physics_steps as f64 * shared.physics_dt)
                 + PREFETCH_CONTROL_STEPS * shared.config.control_dt;
-            slot.road.prefetch_under_wheels::<1>(
+            slot.road.prefetch_under_wheels::<W>(
                 slot.front_start + slot.speed * ahead,
                 shared.wheelbase,
             );
@@ -1139,7 +1139,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 }
             }
             let last: [usize; LANES] = std::array::from_fn(|lane| windows[lane].len() - 2);
-            for (k, sample) in self.road_buffer.iter_mut().enumerate() {
+            for (k, sample) in road_buffer.chunks_exact_mut(W).enumerate() {
                 // Separate passes, so that the position and interpolation arithmetic run across
                 // the lanes at once and only the loads go lane by lane.
                 let mut u = [0.0; LANES];
@@ -1166,9 +1166,8 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                     let slot = &self.slots[lane];
                     let front0 = slot.front_start
                         + slot.speed * (slot.physics_steps as f64 * shared.physics_dt);
-                    let track = self
-                        .road_buffer
-                        .iter_mut()
+                    let track = road_buffer
+                        .chunks_exact_mut(W)
                         .map(|sample| &mut sample[w].0[lane]);
                     slot.road.walk_under_wheel(
                         w,
@@ -1231,6 +1230,24 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         io: ChunkIo<'_>,
         scratch: &mut SynthScratch,
     ) {
+        // The road under the wheels lives in this thread's scratch (it stays in cache; the
+        // chunks do not carry it).
+        // (Taken out and put back rather than borrowed in a closure, so that the step itself
+        // stays inlined into the vector-unit-specific callers.)
+        let mut road_buffer = ROAD.with(|cell| cell.take());
+        road_buffer.resize((2 * shared.config.substeps + 1) * W, L::splat(0.0));
+        self.step_with_road(shared, io, scratch, &mut road_buffer);
+        ROAD.with(|cell| cell.replace(road_buffer));
+    }
+
+    #[inline(always)]
+    fn step_with_road(
+        &mut self,
+        shared: &Shared<W, S>,
+        io: ChunkIo<'_>,
+        scratch: &mut SynthScratch,
+        road_buffer: &mut [L],
+    ) {
         let ChunkIo {
             actions,
             obs,
@@ -1264,7 +1281,12 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let command = shared.damper.clip(&command);
 
         // Road heights under the tyres at every stage time of the control step.
-        self.sample_road(shared);
+        self.sample_road(shared, road_buffer);
+        let road_at = |k: usize| -> &[L; W] {
+            road_buffer[k * W..(k + 1) * W]
+                .try_into()
+                .expect("W lanes per stage")
+        };
 
         // Integrate.
         let zero = L::splat(0.0);
@@ -1272,7 +1294,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let mut held = self.coefficient;
         for sub in 0..substeps {
             held = shared.damper.respond(&mut self.coefficient, &command);
-            let road0 = self.road_buffer[2 * sub];
+            let road0 = *road_at(2 * sub);
             let (k1, out) = shared.car.eval(&self.state, &held, &road0);
             let squares =
                 self.accumulator
@@ -1280,7 +1302,6 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             for (term, square) in terms.iter_mut().zip(squares) {
                 *term += square;
             }
-            let buffer = &self.road_buffer;
             self.state = rk4_step(
                 &self.state,
                 &k1,
@@ -1288,16 +1309,14 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 #[inline(always)]
                 |s, stage| {
                     let road = match stage {
-                        StageTime::Mid => &buffer[2 * sub + 1],
-                        StageTime::End => &buffer[2 * sub + 2],
+                        StageTime::Mid => road_at(2 * sub + 1),
+                        StageTime::End => road_at(2 * sub + 2),
                     };
                     shared.car.derivative(s, &held, road)
                 },
             );
         }
-        let (_, end) = shared
-            .car
-            .eval(&self.state, &held, &self.road_buffer[2 * substeps]);
+        let (_, end) = shared.car.eval(&self.state, &held, road_at(2 * substeps));
 
         let mut state_sum = L::splat(0.0);
         for value in &self.state {
@@ -1336,7 +1355,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             info_mask[lane] = false;
             let done = terminated[lane] || truncated[lane];
             let row = &mut obs[lane * obs_dim..(lane + 1) * obs_dim];
-            self.write_observation(shared, lane, &end, &self.road_buffer[2 * substeps], row);
+            self.write_observation(shared, lane, &end, road_at(2 * substeps), row);
             if done {
                 self.write_info(shared, lane, &mut info[lane * n_info..(lane + 1) * n_info]);
                 info_mask[lane] = true;

@@ -727,9 +727,28 @@ impl BatchEnv {
     }
 }
 
+/// Env-steps per second of the engine alone: `steps` control steps of `num_envs`
+/// sub-environments over `num_threads` threads, the loop in Rust (no Python per step).
+#[pyfunction]
+#[pyo3(signature = (model, num_envs, num_threads, steps, **kw))]
+fn engine_throughput(
+    py: Python<'_>,
+    model: &str,
+    num_envs: usize,
+    num_threads: usize,
+    steps: usize,
+    kw: Option<&Bound<'_, PyDict>>,
+) -> PyResult<f64> {
+    let model = ModelKind::parse(model).map_err(value_error)?;
+    let settings = config::env(model, kwargs(kw)?, AutoresetMode::NextStep).map_err(value_error)?;
+    py.detach(|| env_core::bench::engine_throughput(&settings.config, num_envs, num_threads, steps))
+        .map_err(value_error)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<BatchEnv>()?;
+    m.add_function(wrap_pyfunction!(engine_throughput, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(iso8608_profile, m)?)?;
     m.add_function(wrap_pyfunction!(class_gd_n0, m)?)?;
