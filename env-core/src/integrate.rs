@@ -26,27 +26,19 @@ pub fn rk4_step<T: Real, const S: usize>(
     dt: f64,
     mut derivative: impl FnMut(&[T; S], StageTime) -> [T; S],
 ) -> [T; S] {
-    // Plain loops rather than `array::from_fn`, so that everything inlines into the
-    // vector-unit-specific copies of the callers.
+    // Flat loops (see `Real::axpy_all`), so that everything inlines into the vector-unit-
+    // specific copies of the callers and vectorises along the lanes.
     let half = dt * 0.5;
     let sixth = dt / 6.0;
     let mut stage = *state;
-    for i in 0..S {
-        stage[i] = state[i] + k1[i] * half;
-    }
+    T::axpy_all(&mut stage, state, k1, half);
     let k2 = derivative(&stage, StageTime::Mid);
-    for i in 0..S {
-        stage[i] = state[i] + k2[i] * half;
-    }
+    T::axpy_all(&mut stage, state, &k2, half);
     let k3 = derivative(&stage, StageTime::Mid);
-    for i in 0..S {
-        stage[i] = state[i] + k3[i] * dt;
-    }
+    T::axpy_all(&mut stage, state, &k3, dt);
     let k4 = derivative(&stage, StageTime::End);
     let mut next = *state;
-    for i in 0..S {
-        next[i] = state[i] + (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * sixth;
-    }
+    T::rk4_all(&mut next, state, [k1, &k2, &k3, &k4], sixth);
     next
 }
 

@@ -70,6 +70,26 @@ pub trait Real:
     }
     /// Absolute value (clears the sign bit).
     fn abs(self) -> Self;
+
+    /// `out[i] = a[i] + b[i] * h` for every entry of arrays of values. Bundles of lanes do it
+    /// over their flat storage, one long contiguous loop, which compiles to plain vector
+    /// arithmetic (element-wise loops nested in an outer loop can be vectorised across the
+    /// outer index instead, with gathers and scatters).
+    #[inline(always)]
+    fn axpy_all<const S: usize>(out: &mut [Self; S], a: &[Self; S], b: &[Self; S], h: f64) {
+        for i in 0..S {
+            out[i] = a[i] + b[i] * h;
+        }
+    }
+
+    /// `out[i] = a[i] + (k1[i] + (k2[i] + k3[i]) * 2 + k4[i]) * h`: the RK4 update, flat like
+    /// [`Real::axpy_all`].
+    #[inline(always)]
+    fn rk4_all<const S: usize>(out: &mut [Self; S], a: &[Self; S], k: [&[Self; S]; 4], h: f64) {
+        for i in 0..S {
+            out[i] = a[i] + (k[0][i] + (k[1][i] + k[2][i]) * 2.0 + k[3][i]) * h;
+        }
+    }
 }
 
 impl Real for f64 {
@@ -261,6 +281,48 @@ impl<const L: usize> Real for Lanes<L> {
         }
         Self(out)
     }
+    #[inline(always)]
+    fn axpy_all<const S: usize>(out: &mut [Self; S], a: &[Self; S], b: &[Self; S], h: f64) {
+        let (out, a, b) = (flat_mut(out), flat(a), flat(b));
+        for i in 0..out.len() {
+            out[i] = a[i] + b[i] * h;
+        }
+    }
+    #[inline(always)]
+    fn rk4_all<const S: usize>(out: &mut [Self; S], a: &[Self; S], k: [&[Self; S]; 4], h: f64) {
+        let (out, a) = (flat_mut(out), flat(a));
+        let (k1, k2, k3, k4) = (flat(k[0]), flat(k[1]), flat(k[2]), flat(k[3]));
+        for i in 0..out.len() {
+            out[i] = a[i] + (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * h;
+        }
+    }
+}
+
+/// The values of an array of bundles, lane after lane, bundle after bundle.
+#[inline(always)]
+fn flat<const L: usize, const S: usize>(a: &[Lanes<L>; S]) -> &[f64] {
+    const {
+        assert!(
+            std::mem::size_of::<Lanes<L>>() == 8 * L,
+            "Lanes<L> must hold no padding"
+        )
+    };
+    // SAFETY: Lanes<L> is repr(C) over [f64; L] with no padding (checked above), so an array of
+    // S of them is S * L consecutive f64.
+    unsafe { std::slice::from_raw_parts(a.as_ptr() as *const f64, S * L) }
+}
+
+/// Mutable version of [`flat`].
+#[inline(always)]
+fn flat_mut<const L: usize, const S: usize>(a: &mut [Lanes<L>; S]) -> &mut [f64] {
+    const {
+        assert!(
+            std::mem::size_of::<Lanes<L>>() == 8 * L,
+            "Lanes<L> must hold no padding"
+        )
+    };
+    // SAFETY: as in `flat`, and the borrow is exclusive.
+    unsafe { std::slice::from_raw_parts_mut(a.as_mut_ptr() as *mut f64, S * L) }
 }
 
 #[cfg(test)]
