@@ -298,10 +298,36 @@ pub fn road_spec(kw: &mut Kwargs, min_length: f64) -> Result<RoadSpec> {
     }
 }
 
-/// Parse `controller` and `controller_params`.
-pub fn controller(kw: &mut Kwargs, default: &str) -> Result<Controller> {
+/// Parse `controller` and `controller_params` (and, for `clipped_lqr`, `lqr_gain`).
+pub fn controller(kw: &mut Kwargs, default: &str, model: ModelKind) -> Result<Controller> {
     let name = kw.str_or("controller", default)?;
     let params = kw.map("controller_params")?;
+    let gain = kw.floats("lqr_gain")?;
+    if name == "clipped_lqr" {
+        if !params.is_empty() {
+            return Err(Error::invalid(
+                "controller_params",
+                "clipped_lqr takes its design through lqr_gain",
+            ));
+        }
+        let gain = gain.ok_or_else(|| {
+            Error::invalid(
+                "lqr_gain",
+                "clipped_lqr needs its gain (suspension_gym.baselines.lqr_gain designs one)",
+            )
+        })?;
+        return Ok(Controller::Lqr(crate::control::lqr::ClippedLqr::new(
+            gain,
+            model.n_wheels(),
+            model.state_len(),
+        )?));
+    }
+    if gain.is_some() {
+        return Err(Error::invalid(
+            "lqr_gain",
+            "applies to controller=\"clipped_lqr\" only",
+        ));
+    }
     Ok(Controller::Law(Law::from_name(&name, &params)?))
 }
 
@@ -320,7 +346,7 @@ pub fn simulation(entries: Vec<(String, Value)>) -> Result<SimulationConfig> {
     let seed = kw.i64("seed")?.unwrap_or(0);
     let dt = kw.f64_or("dt", 1e-4)?;
     let damper_tau = kw.f64_or("damper_tau", 0.0)?;
-    let controller = controller(&mut kw, "passive")?;
+    let controller = controller(&mut kw, "passive", model)?;
     kw.finish("simulate()")?;
     Ok(SimulationConfig {
         params,

@@ -22,3 +22,5 @@ pub mod serial;
 pub mod simulate;
 
 pub use error::{Error, Result};
+/// The linear-algebra crate of the public API (LQR design matrices).
+pub use nalgebra;

@@ -172,6 +172,7 @@ fn run<const W: usize, const S: usize>(
             body_acceleration: body_acc_sensor[w],
         });
         let command = damper.clip(&config.controller.damping(
+            &car,
             &constants,
             &signals,
             &state,

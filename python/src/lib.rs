@@ -14,10 +14,33 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
 use env_core::batch::{AnyEngine, AutoresetMode, Seeds, StepBuffers};
 use env_core::config::{self, Kwargs, Value};
-use env_core::control::Law;
+use env_core::control::policy::ObservationPolicy;
+use env_core::control::{Controller, Law};
 use env_core::params::{ModelKind, VehicleParams};
 use env_core::random::rng_from_seed;
 use env_core::road::{SynthScratch, Synthesizer};
+
+fn weights_dict<'py>(
+    py: Python<'py>,
+    model: ModelKind,
+    w: &env_core::batch::RewardWeights,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("heave", w.heave)?;
+    if model == ModelKind::Half {
+        d.set_item("pitch", w.pitch)?;
+    }
+    d.set_item("tyre", w.tyre)?;
+    d.set_item("travel", w.travel)?;
+    Ok(d)
+}
+
+/// The default reward weights of a model.
+#[pyfunction]
+fn default_reward_weights<'py>(py: Python<'py>, model: &str) -> PyResult<Bound<'py, PyDict>> {
+    let model = ModelKind::parse(model).map_err(value_error)?;
+    weights_dict(py, model, &env_core::batch::RewardWeights::defaults(model))
+}
 
 /// Core error to `ValueError`.
 fn value_error(e: env_core::Error) -> PyErr {
@@ -528,15 +551,12 @@ impl BatchEnv {
     #[getter]
     fn reward_weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let c = self.engine.config();
-        let w = c.reward_weights;
-        let d = PyDict::new(py);
-        d.set_item("heave", w.heave)?;
-        if c.params.model == ModelKind::Half {
-            d.set_item("pitch", w.pitch)?;
-        }
-        d.set_item("tyre", w.tyre)?;
-        d.set_item("travel", w.travel)?;
-        Ok(d)
+        weights_dict(py, c.params.model, &c.reward_weights)
+    }
+    /// Suspension travel limit (m).
+    #[getter]
+    fn travel_limit(&self) -> f64 {
+        self.engine.config().options.travel_limit
     }
 
     /// Physical state vector of sub-environment `index`.
@@ -745,9 +765,182 @@ fn engine_throughput(
         .map_err(value_error)
 }
 
+fn params_from(model: ModelKind, params: Option<&Bound<'_, PyAny>>) -> PyResult<VehicleParams> {
+    let overrides = match params {
+        None => Vec::new(),
+        Some(p) => match to_value("params", p)? {
+            Value::Map(m) => m,
+            Value::None => Vec::new(),
+            _ => {
+                return Err(PyValueError::new_err(
+                    "invalid `params`: must be a dict of names to numbers",
+                ));
+            }
+        },
+    };
+    VehicleParams::preset(model.default_preset(), model)
+        .and_then(|p| p.with_overrides(&overrides))
+        .map_err(value_error)
+}
+
+/// A control law applied to observation rows (the baseline policies).
+#[pyclass(module = "suspension_gym._core")]
+struct Policy {
+    inner: ObservationPolicy,
+    out: Vec<f32>,
+    obs: Vec<f32>,
+}
+
+#[pymethods]
+impl Policy {
+    /// `Policy(controller, model, params, observation_names, normalize_actions,
+    /// controller_params=None, lqr_gain=None)`.
+    #[new]
+    #[pyo3(signature = (controller, model, params, observation_names, normalize_actions, controller_params=None, lqr_gain=None))]
+    fn new(
+        controller: &str,
+        model: &str,
+        params: Option<&Bound<'_, PyAny>>,
+        observation_names: Vec<String>,
+        normalize_actions: bool,
+        controller_params: Option<&Bound<'_, PyAny>>,
+        lqr_gain: Option<Vec<f64>>,
+    ) -> PyResult<Self> {
+        let model = ModelKind::parse(model).map_err(value_error)?;
+        let params = params_from(model, params)?;
+        let law_params = match controller_params
+            .map(|p| to_value("controller_params", p))
+            .transpose()?
+        {
+            None | Some(Value::None) => Vec::new(),
+            Some(Value::Map(m)) => m,
+            Some(_) => {
+                return Err(PyValueError::new_err(
+                    "invalid `controller_params`: must be a dict of names to numbers",
+                ));
+            }
+        };
+        let mut entries = vec![("controller".to_string(), Value::Str(controller.to_string()))];
+        entries.push(("controller_params".into(), Value::Map(law_params)));
+        if let Some(g) = lqr_gain {
+            entries.push(("lqr_gain".into(), Value::Floats(g)));
+        }
+        let mut kw = Kwargs::new(entries);
+        let controller: Controller =
+            config::controller(&mut kw, "passive", model).map_err(value_error)?;
+        let inner =
+            ObservationPolicy::new(controller, &params, &observation_names, normalize_actions)
+                .map_err(value_error)?;
+        Ok(Self {
+            inner,
+            out: Vec::new(),
+            obs: Vec::new(),
+        })
+    }
+
+    /// Actions for one observation (obs_dim,) -> (n_dampers,) or a batch (N, obs_dim) ->
+    /// (N, n_dampers), float32.
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        observation: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let dim = self.inner.obs_dim();
+        let numpy = PyModule::import(py, "numpy")?;
+        let array = numpy
+            .call_method1("asarray", (observation, "float32"))
+            .map_err(|e| {
+                PyValueError::new_err(format!(
+                    "invalid `observation`: must be an array of numbers ({e})"
+                ))
+            })?;
+        let array = array.cast::<PyArrayDyn<f32>>().map_err(|_| {
+            PyValueError::new_err("invalid `observation`: must be an array of numbers")
+        })?;
+        let shape = array.shape().to_vec();
+        let rows = match shape.as_slice() {
+            [d] if *d == dim => None,
+            [n, d] if *d == dim => Some(*n),
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "invalid `observation`: must have shape ({dim},) or (N, {dim}), got {shape:?}"
+                )));
+            }
+        };
+        let view = array.readonly();
+        self.obs.clear();
+        match view.as_slice() {
+            Ok(slice) => self.obs.extend_from_slice(slice),
+            Err(_) => self.obs.extend(view.as_array().iter().copied()),
+        }
+        let w = self.inner.n_dampers();
+        self.out.clear();
+        self.out.resize(rows.unwrap_or(1) * w, 0.0);
+        let (inner, obs, out) = (&self.inner, &self.obs, &mut self.out);
+        py.detach(|| inner.act(obs, out)).map_err(value_error)?;
+        let result = PyArray1::from_slice(py, &self.out);
+        Ok(match rows {
+            Some(n) => result.reshape([n, w])?.into_any(),
+            None => result.into_any(),
+        })
+    }
+}
+
+/// The linear active-suspension model for LQR design: (A, B, C, D, output_names) with
+/// dx/dt = A x + B u and cost outputs y = C x + D u (see env_core::control::lqr).
+#[pyfunction]
+#[pyo3(signature = (model, params=None, travel_limit=0.1))]
+fn linear_model<'py>(
+    py: Python<'py>,
+    model: &str,
+    params: Option<&Bound<'py, PyAny>>,
+    travel_limit: f64,
+) -> PyResult<(
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Vec<String>,
+)> {
+    let kind = ModelKind::parse(model).map_err(value_error)?;
+    let params = params_from(kind, params)?;
+    let options = env_core::model::ModelOptions {
+        tire_liftoff: false,
+        travel_limit,
+        bump_stop_stiffness: 0.0,
+    };
+    let to_numpy = |m: env_core::nalgebra::DMatrix<f64>| -> PyResult<Bound<'py, PyAny>> {
+        let (r, c) = m.shape();
+        let row_major: Vec<f64> = (0..r)
+            .flat_map(|i| (0..c).map(move |j| (i, j)))
+            .map(|(i, j)| m[(i, j)])
+            .collect();
+        Ok(array(py, row_major).reshape([r, c])?.into_any())
+    };
+    let (a, b, c, d) = match kind {
+        ModelKind::Quarter => env_core::control::lqr::linear_model(
+            &env_core::model::quarter_car::QuarterCar::new(&params, options)
+                .map_err(value_error)?,
+        ),
+        ModelKind::Half => env_core::control::lqr::linear_model(
+            &env_core::model::half_car::HalfCar::new(&params, options).map_err(value_error)?,
+        ),
+    };
+    Ok((
+        to_numpy(a)?,
+        to_numpy(b)?,
+        to_numpy(c)?,
+        to_numpy(d)?,
+        env_core::control::lqr::output_names(kind.n_wheels()),
+    ))
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<BatchEnv>()?;
+    m.add_class::<Policy>()?;
+    m.add_function(wrap_pyfunction!(linear_model, m)?)?;
+    m.add_function(wrap_pyfunction!(default_reward_weights, m)?)?;
     m.add_function(wrap_pyfunction!(engine_throughput, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(iso8608_profile, m)?)?;

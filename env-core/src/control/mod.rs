@@ -7,6 +7,8 @@
 //! force `F_d = c * V_rel` pushes body and wheel apart, so the force on the body is `-F_d`.
 
 mod laws;
+pub mod lqr;
+pub mod policy;
 
 pub use laws::{Law, LawInfo};
 
@@ -65,26 +67,45 @@ pub const STROKE_VELOCITY_EPSILON: f64 = 1e-6;
 pub enum Controller {
     /// The same per-damper law at each damper.
     Law(Law),
+    /// The clipped LQR (full-state feedback).
+    Lqr(lqr::ClippedLqr),
 }
 
 impl Controller {
-    /// Damping commands (N*s/m) for all `W` dampers from their measured signals; `state` and
-    /// `road` (the physical state and the road under the tyres) serve full-state laws.
-    #[inline]
-    pub fn damping<const W: usize, const S: usize>(
-        &self,
-        constants: &[DamperConstants; W],
-        signals: &[DamperSignals<f64>; W],
-        _state: &[f64; S],
-        _road: &[f64; W],
-    ) -> [f64; W] {
+    /// Canonical name.
+    pub fn name(&self) -> &'static str {
         match self {
-            Self::Law(law) => std::array::from_fn(|w| law.damping(&constants[w], &signals[w])),
+            Self::Law(law) => law.name(),
+            Self::Lqr(_) => "clipped_lqr",
         }
     }
 
-    /// Check the controller was made for `model`.
-    pub fn check_model(&self, _model: crate::params::ModelKind) -> crate::Result<()> {
-        Ok(())
+    /// Damping commands (N*s/m) for all `W` dampers of `car` from their measured signals;
+    /// `state` and `road` (the physical state and the road under the tyres) serve full-state
+    /// laws.
+    #[inline]
+    pub fn damping<const W: usize, const S: usize>(
+        &self,
+        car: &crate::model::Vehicle<W, S>,
+        constants: &[DamperConstants; W],
+        signals: &[DamperSignals<f64>; W],
+        state: &[f64; S],
+        road: &[f64; W],
+    ) -> [f64; W] {
+        match self {
+            Self::Law(law) => std::array::from_fn(|w| law.damping(&constants[w], &signals[w])),
+            Self::Lqr(lqr) => lqr.damping(car, constants, state, road),
+        }
+    }
+
+    /// Check the controller fits `model`.
+    pub fn check_model(&self, model: crate::params::ModelKind) -> crate::Result<()> {
+        match self {
+            Self::Law(_) => Ok(()),
+            Self::Lqr(lqr) => {
+                lqr::ClippedLqr::new(lqr.gain.clone(), model.n_wheels(), model.state_len())
+                    .map(|_| ())
+            }
+        }
     }
 }

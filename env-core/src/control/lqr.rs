@@ -1,0 +1,204 @@
+//! The clipped LQR: a linear-quadratic regulator designed on the linear *active* suspension of
+//! the same vehicle (the dampers replaced by force actuators), whose desired force is turned
+//! into a damping coefficient and clipped to what the semi-active damper can do.
+//!
+//! The design (the Riccati solve) happens once, outside the hot path (the Python baseline uses
+//! scipy); this module provides the linear model it is designed on and applies the gain.
+
+use nalgebra::DMatrix;
+
+use super::{DamperConstants, STROKE_VELOCITY_EPSILON};
+use crate::error::{Error, Result};
+use crate::model::Vehicle;
+
+/// Names of the outputs of [`linear_model`]'s C and D, for a model with `w` wheels.
+pub fn output_names(wheels: usize) -> Vec<String> {
+    let suffixes: &[&str] = if wheels == 2 {
+        &["_front", "_rear"]
+    } else {
+        &[""]
+    };
+    let mut names = vec!["heave_acc".to_string()];
+    if wheels == 2 {
+        names.push("pitch_acc".into());
+    }
+    names.extend(suffixes.iter().map(|s| format!("tyre_load_ratio{s}")));
+    names.extend(suffixes.iter().map(|s| format!("stroke_over_travel{s}")));
+    names
+}
+
+/// The linear active-suspension model of `car`, with the road held at zero:
+/// `dx/dt = A x + B u`, `y = C x + D u`, where x is the physical state, u the actuator force
+/// of each suspension (N, pushing body and wheel apart like a damper force), and y the cost
+/// outputs of [`output_names`]: heave (and pitch) acceleration, dynamic tyre load over static
+/// load, stroke over travel limit. Everything is read off the model's own equations by exact
+/// differences (the model is linear in x and in the damper force), so it cannot disagree
+/// with them.
+pub fn linear_model<const W: usize, const S: usize>(
+    car: &Vehicle<W, S>,
+) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let road = [0.0; W];
+    let no_damping = [0.0; W];
+    let travel = car.options.travel_limit;
+    let outputs = |s: &[f64; S], c: &[f64; W]| -> (Vec<f64>, [f64; S]) {
+        let (ds, out) = car.eval(s, c, &road);
+        let mut y = vec![out.heave_acc];
+        if W == 2 {
+            y.push(out.pitch_acc);
+        }
+        y.extend((0..W).map(|w| out.tire_force[w] * car.inv_static_load[w]));
+        y.extend((0..W).map(|w| out.kinematics.stroke[w] / travel));
+        (y, ds)
+    };
+    let zero = [0.0; S];
+    let (y0, d0) = outputs(&zero, &no_damping);
+    let ny = y0.len();
+    let mut a = DMatrix::zeros(S, S);
+    let mut c = DMatrix::zeros(ny, S);
+    for j in 0..S {
+        let mut s = zero;
+        s[j] = 1.0;
+        let (y, d) = outputs(&s, &no_damping);
+        for i in 0..S {
+            a[(i, j)] = d[i] - d0[i];
+        }
+        for i in 0..ny {
+            c[(i, j)] = y[i] - y0[i];
+        }
+    }
+    // A unit force at suspension w: a unit stroke velocity there with damping 1 N*s/m.
+    let mut b = DMatrix::zeros(S, W);
+    let mut dmat = DMatrix::zeros(ny, W);
+    for w in 0..W {
+        let mut s = zero;
+        s[Vehicle::<W, S>::WHEEL_OFFSET + 2 * w + 1] = -1.0;
+        let mut unit = no_damping;
+        unit[w] = 1.0;
+        let (y_free, d_free) = outputs(&s, &no_damping);
+        let (y_forced, d_forced) = outputs(&s, &unit);
+        for i in 0..S {
+            b[(i, w)] = d_forced[i] - d_free[i];
+        }
+        for i in 0..ny {
+            dmat[(i, w)] = y_forced[i] - y_free[i];
+        }
+    }
+    (a, b, c, dmat)
+}
+
+/// A state-feedback gain applied semi-actively.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClippedLqr {
+    /// Gain K, `W` rows of `S` entries: the desired actuator force is `u = -K (x - x_eq)`,
+    /// where `x_eq` is the static equilibrium on the road heights under the tyres.
+    pub gain: Vec<f64>,
+}
+
+impl ClippedLqr {
+    /// Wrap a gain for a model with `wheels` wheels and `state_len` states.
+    pub fn new(gain: Vec<f64>, wheels: usize, state_len: usize) -> Result<Self> {
+        if gain.len() != wheels * state_len {
+            return Err(Error::invalid(
+                "gain",
+                format!(
+                    "must have {wheels} x {state_len} entries, got {}",
+                    gain.len()
+                ),
+            ));
+        }
+        if gain.iter().any(|g| !g.is_finite()) {
+            return Err(Error::invalid("gain", "must be finite"));
+        }
+        Ok(Self { gain })
+    }
+
+    /// Damping coefficients (N*s/m) for state `state` over road heights `road`: the desired
+    /// force divided by the stroke velocity where that is dissipative, clipped to
+    /// [c_min, c_max]; c_min where the desired force would need energy (or the stroke velocity
+    /// is ~0).
+    pub fn damping<const W: usize, const S: usize>(
+        &self,
+        car: &Vehicle<W, S>,
+        constants: &[DamperConstants; W],
+        state: &[f64; S],
+        road: &[f64; W],
+    ) -> [f64; W] {
+        let equilibrium = car.equilibrium_on(road);
+        let kin = car.kinematics(state);
+        std::array::from_fn(|w| {
+            let row = &self.gain[w * S..(w + 1) * S];
+            let force: f64 = -(0..S)
+                .map(|j| row[j] * (state[j] - equilibrium[j]))
+                .sum::<f64>();
+            let v = kin.stroke_velocity[w];
+            let k = &constants[w];
+            if force * v > 0.0 && v.abs() > STROKE_VELOCITY_EPSILON {
+                (force / v).clamp(k.c_min, k.c_max)
+            } else {
+                k.c_min
+            }
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ModelOptions;
+    use crate::model::half_car::HalfCar;
+    use crate::params::VehicleParams;
+
+    #[test]
+    fn linear_model_reproduces_the_equations() {
+        let car = HalfCar::new(&VehicleParams::thesis_half(), ModelOptions::linear()).unwrap();
+        let (a, b, c, d) = linear_model(&car);
+        // A random state and force: A x + B u equals the model's derivative with the damper
+        // force replaced by u.
+        let x = [0.01, -0.2, 0.003, 0.1, -0.004, 0.5, 0.002, -0.3];
+        let kin = car.kinematics(&x);
+        let coefficient = [800.0, 1200.0];
+        let u: Vec<f64> = (0..2)
+            .map(|w| coefficient[w] * kin.stroke_velocity[w])
+            .collect();
+        let (ds, out) = car.eval(&x, &coefficient, &[0.0, 0.0]);
+        let xv = nalgebra::DVector::from_column_slice(&x);
+        let uv = nalgebra::DVector::from_vec(u);
+        let predicted = &a * &xv + &b * &uv;
+        for i in 0..8 {
+            assert!(
+                (predicted[i] - ds[i]).abs() < 1e-6 * (1.0 + ds[i].abs()),
+                "row {i}"
+            );
+        }
+        let y = &c * &xv + &d * &uv;
+        assert!((y[0] - out.heave_acc).abs() < 1e-6);
+        assert!((y[1] - out.pitch_acc).abs() < 1e-6);
+        assert_eq!(output_names(2).len(), c.nrows());
+    }
+
+    #[test]
+    fn damping_is_dissipative_and_bounded() {
+        let car = HalfCar::new(&VehicleParams::thesis_half(), ModelOptions::linear()).unwrap();
+        let constants = DamperConstants::of_vehicle(&car.params);
+        let constants = [constants[0], constants[1]];
+        let lqr = ClippedLqr::new(vec![500.0; 16], 2, 8).unwrap();
+        for k in 0..200 {
+            let t = k as f64 * 0.37;
+            let x = [
+                0.01 * t.sin(),
+                t.cos(),
+                0.002 * t.cos(),
+                0.3 * t.sin(),
+                0.005 * (2.0 * t).sin(),
+                (3.0 * t).cos(),
+                0.0,
+                -t.sin(),
+            ];
+            let c = lqr.damping(&car, &constants, &x, &[0.0, 0.001]);
+            for w in 0..2 {
+                assert!(c[w] >= constants[w].c_min && c[w] <= constants[w].c_max);
+            }
+        }
+        assert!(ClippedLqr::new(vec![1.0; 3], 2, 8).is_err());
+    }
+}

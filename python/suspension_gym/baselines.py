@@ -1,0 +1,151 @@
+"""Classical semi-active control laws as policies with the Stable-Baselines3 signature.
+
+>>> env = gym.make("suspension_gym/SemiActiveHalfCar-v0")
+>>> pi = baselines.make("skyhook_on_off", env)
+>>> obs, _ = env.reset(seed=0)
+>>> action, _ = pi.predict(obs)
+
+A policy reads the vehicle parameters and the observation layout off the environment (single or
+vector), so it never needs hand-fed constants, and it returns actions in the environment's own
+action space (N*s/m, or [-1, 1] with ``normalize_actions=True``). Every call is one call into
+the same Rust control-law functions that :func:`suspension_gym.simulate` evaluates, over the
+whole batch of observations.
+
+The laws: the thesis' chapter 4 (passive; on-off and continuous skyhook, groundhook and balance;
+the hybrids of eqs 4.57-4.60 with the weights of Table 6.1) and, beyond the thesis, ADD
+(Savaresi et al. 2005), mixed SH-ADD (Savaresi & Spelta 2007) and a clipped LQR designed on the
+linear active suspension of the same vehicle (it needs ``observation_mode="full"``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import _core
+
+#: The thesis' laws (chapter 4, Table 6.1) in the order of chapter 6, then the laws beyond it.
+THESIS_NAMES = (
+    "passive",
+    "skyhook_on_off",
+    "skyhook_continuous",
+    "groundhook_on_off",
+    "groundhook_continuous",
+    "balance_on_off",
+    "balance_continuous",
+    "hybrid_sh_gh",
+    "hybrid_sh_b",
+    "hybrid_gh_b",
+    "hybrid_sh_gh_b",
+)
+#: Every baseline law.
+NAMES = THESIS_NAMES + ("add", "mixed_sh_add", "clipped_lqr")
+
+#: Default cost of the clipped LQR's actuator force, per N^2 (the other weights are the
+#: environment's reward weights). Chosen so that the regulator's forces stay within the range
+#: a damper at c_max produces at stroke velocities of about 0.5 m/s on rough roads.
+LQR_FORCE_WEIGHT = 1e-8
+
+
+def describe(name: str) -> dict[str, Any]:
+    """Equations, definition, parameters (with defaults) and signals of a law."""
+    if name == "clipped_lqr":
+        return {
+            "name": name,
+            "equations": "LQR on the linear active suspension (thesis eqs 2.17-2.20 with u in place of F_d)",
+            "summary": (
+                "u = -K (x - x_eq(road)) from the continuous-time Riccati equation of the cost "
+                "weights * (heave acc^2, pitch acc^2, tyre load ratio^2, (stroke/travel)^2) + "
+                "force_weight * u^2, with the cross terms acceleration weighting brings; "
+                "c = clip(u / V_rel) where u * V_rel > 0, else c_min."
+            ),
+            "parameters": {"force_weight": LQR_FORCE_WEIGHT, "weights": "the environment's reward weights"},
+            "signals": "full state and tyre deflections (observation_mode='full')",
+        }
+    if name not in NAMES:
+        raise ValueError(f"invalid `name`: unknown law {name!r}; known: {', '.join(NAMES)}")
+    return _core.law_info(name)
+
+
+def _native(env: Any) -> Any:
+    """The suspension_gym environment (single or vector) behind wrappers."""
+    candidate = getattr(env, "unwrapped", env)
+    if hasattr(candidate, "_core"):
+        return candidate
+    envs = getattr(candidate, "envs", None)  # gymnasium's SyncVectorEnv of single envs
+    if envs:
+        return _native(envs[0])
+    raise ValueError("invalid `env`: not a suspension_gym environment (single or vector)")
+
+
+def lqr_gain(model: str = "half", params: dict[str, float] | None = None, weights: dict[str, float] | None = None,
+             travel_limit: float = 0.1, force_weight: float = LQR_FORCE_WEIGHT) -> np.ndarray:
+    """The clipped LQR's gain K (n_dampers x state length) for a vehicle.
+
+    The linear model and its cost outputs come from the Rust core; the Riccati equation is
+    solved with scipy (design-time maths). ``weights`` are reward weights (default: the
+    environment's defaults); per-wheel outputs share their term's weight.
+    """
+    from scipy.linalg import solve_continuous_are
+
+    a, b, c, d, outputs = _core.linear_model(model, params, travel_limit)
+    if weights is None:
+        weights = _core.default_reward_weights(model)
+    term_of = {"heave_acc": "heave", "pitch_acc": "pitch"}
+    q = np.array([weights.get(term_of.get(o, "tyre" if o.startswith("tyre") else "travel"), 0.0) for o in outputs])
+    if not (force_weight > 0 and np.isfinite(force_weight)):
+        raise ValueError(f"invalid `force_weight`: must be a finite number > 0, got {force_weight}")
+    qy = np.diag(q)
+    big_q = c.T @ qy @ c
+    big_r = d.T @ qy @ d + force_weight * np.eye(b.shape[1])
+    cross = c.T @ qy @ d
+    p = solve_continuous_are(a, b, big_q, big_r, s=cross)
+    return np.linalg.solve(big_r, b.T @ p + cross.T)
+
+
+class Policy:
+    """A control law acting on observations, with the Stable-Baselines3 ``predict`` signature."""
+
+    def __init__(self, name: str, env: Any, **params: Any) -> None:
+        native = _native(env)
+        self.name = name
+        self.model = native._core.model
+        self.observation_names = tuple(native.observation_names)
+        self.normalize_actions = bool(native._core.normalize_actions)
+        self.params = dict(params)
+        gain = None
+        law_params = params
+        if name == "clipped_lqr":
+            unknown = set(params) - {"force_weight", "weights"}
+            if unknown:
+                raise ValueError(f"invalid `{sorted(unknown)[0]}`: clipped_lqr takes force_weight and weights")
+            weights = params.get("weights") or native.reward_weights
+            gain = lqr_gain(self.model, native.params, weights, native._core.travel_limit,
+                            params.get("force_weight", LQR_FORCE_WEIGHT))
+            self.gain = gain
+            law_params = {}
+        elif name not in NAMES:
+            raise ValueError(f"invalid `name`: unknown law {name!r}; known: {', '.join(NAMES)}")
+        self._policy = _core.Policy(
+            name, self.model, native.params, list(self.observation_names), self.normalize_actions,
+            law_params, None if gain is None else gain.ravel().tolist(),
+        )
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """Actions (float32) for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``."""
+        return self._policy.act(observation), None
+
+    def __call__(self, observation: Any) -> np.ndarray:
+        return self._policy.act(observation)
+
+    def __repr__(self) -> str:
+        return f"Policy({self.name!r}, model={self.model!r}, params={self.params})"
+
+
+def make(name: str, env: Any, **params: Any) -> Policy:
+    """The baseline policy ``name`` for ``env`` (single env, native vector env, or a gymnasium
+    vector env of suspension_gym envs); ``params`` override the law's parameters (see
+    :func:`describe`)."""
+    return Policy(name, env, **params)
