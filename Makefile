@@ -15,7 +15,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 install: $(BIN)/python
-	$(BIN)/python -m pip install --quiet ".[plots]"
+	$(BIN)/python -m pip install --quiet ".[benchmark]"
 
 install-dev: $(BIN)/python
 	$(BIN)/python -m pip install --quiet ".[dev]"

@@ -385,7 +385,34 @@ struct Chunk<const W: usize, const S: usize> {
     coefficient: [L; W],
     accumulator: Accumulator<L, W>,
     slots: Vec<Slot>,
+    /// A lane whose every substep is recorded, and its record.
+    trace: Option<Trace>,
 }
+
+/// The record of one sub-environment at every physics step (see [`Engine::set_trace`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trace {
+    /// The lane recorded.
+    lane: usize,
+    /// One row per physics step, [`TRACE_FIELDS`] columns (per-wheel columns front first).
+    pub rows: Vec<f64>,
+}
+
+/// Columns of a trace row: time (s), then, at the start of each physics step, heave (m), pitch
+/// (rad), heave acceleration (m/s^2), pitch acceleration (rad/s^2), and per wheel the wheel
+/// acceleration (m/s^2), body acceleration at the mount (m/s^2), stroke (m), stroke velocity
+/// (m/s), damping coefficient held (N*s/m), dynamic tyre force (N) and road height (m).
+pub const TRACE_FIELDS: [&str; 5] = ["t", "heave", "pitch", "heave_acc", "pitch_acc"];
+/// Per-wheel columns of a trace row.
+pub const TRACE_WHEEL_FIELDS: [&str; 7] = [
+    "wheel_acc",
+    "body_acc",
+    "deflection",
+    "stroke_velocity",
+    "damping",
+    "tire_force",
+    "road",
+];
 
 /// Immutable data shared by all chunks.
 #[derive(Clone, Debug)]
@@ -509,6 +536,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     })
                     .collect();
                 Chunk {
+                    trace: None,
                     state: [L::splat(0.0); S],
                     coefficient: std::array::from_fn(|w| L::splat(shared.damper.c_min[w])),
                     accumulator: Accumulator::new(),
@@ -547,6 +575,40 @@ impl<const W: usize, const S: usize> Engine<W, S> {
     /// Worker threads.
     pub fn num_threads(&self) -> usize {
         self.num_threads
+    }
+
+    /// Record sub-environment `index` at every physics step from now on (`None` to stop);
+    /// read the record with [`Engine::take_trace`]. Recording costs a little per step.
+    pub fn set_trace(&mut self, index: Option<usize>) -> Result<()> {
+        if let Some(i) = index {
+            if i >= self.n_envs {
+                return Err(Error::invalid(
+                    "index",
+                    format!("must be < num_envs ({}), got {i}", self.n_envs),
+                ));
+            }
+        }
+        for chunk in &mut self.chunks {
+            chunk.trace = None;
+        }
+        if let Some(i) = index {
+            self.chunks[i / LANES].trace = Some(Trace {
+                lane: i % LANES,
+                rows: Vec::new(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The rows recorded since the last call (see [`Engine::set_trace`]), row-major with
+    /// `TRACE_FIELDS.len() + W * TRACE_WHEEL_FIELDS.len()` columns.
+    pub fn take_trace(&mut self) -> Vec<f64> {
+        self.chunks
+            .iter_mut()
+            .filter_map(|c| c.trace.as_mut())
+            .map(|t| std::mem::take(&mut t.rows))
+            .next()
+            .unwrap_or_default()
     }
 
     /// Physical state of sub-environment `i`.
@@ -1299,6 +1361,28 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             let squares =
                 self.accumulator
                     .push(&shared.metrics, &out, self.state[0], pitch_of(&self.state));
+            if let Some(trace) = &mut self.trace {
+                let lane = trace.lane;
+                let t = (self.slots[lane].physics_steps + sub as u64) as f64 * dt;
+                trace.rows.extend([
+                    t,
+                    self.state[0].0[lane],
+                    pitch_of(&self.state).0[lane],
+                    out.heave_acc.0[lane],
+                    out.pitch_acc.0[lane],
+                ]);
+                for w in 0..W {
+                    trace.rows.extend([
+                        out.wheel_acc[w].0[lane],
+                        out.body_acc[w].0[lane],
+                        out.kinematics.stroke[w].0[lane],
+                        out.kinematics.stroke_velocity[w].0[lane],
+                        held[w].0[lane],
+                        out.tire_force[w].0[lane],
+                        road0[w].0[lane],
+                    ]);
+                }
+            }
             for (term, square) in terms.iter_mut().zip(squares) {
                 *term += square;
             }
@@ -1457,6 +1541,14 @@ impl AnyEngine {
     /// Physical state of sub-environment `i`.
     pub fn state(&self, i: usize) -> Vec<f64> {
         dispatch!(self, e => e.state(i).to_vec())
+    }
+    /// See [`Engine::set_trace`].
+    pub fn set_trace(&mut self, index: Option<usize>) -> Result<()> {
+        dispatch!(self, e => e.set_trace(index))
+    }
+    /// See [`Engine::take_trace`].
+    pub fn take_trace(&mut self) -> Vec<f64> {
+        dispatch!(self, e => e.take_trace())
     }
     /// See [`Engine::save_state`].
     pub fn save_state(&mut self) -> Vec<u8> {
@@ -1708,6 +1800,80 @@ mod tests {
             assert_eq!(b.obs, c.obs, "step {step}");
             assert_eq!(b.reward, c.reward);
             assert_eq!(b.info_mask, c.info_mask);
+        }
+    }
+
+    #[test]
+    fn a_non_finite_state_terminates_with_a_finite_penalty() {
+        let config = settings(vec![], AutoresetMode::NextStep);
+        let mut engine = AnyEngine::new(config.clone(), 3, 1, 0).unwrap();
+        let mut b = Buffers::new(&config, 3);
+        engine.reset(Seeds::Base(0), None, &mut b.obs).unwrap();
+        // Corrupt sub-environment 1 (nothing valid can produce this; it stands for any
+        // numerical blow-up).
+        if let AnyEngine::Half(e) = &mut engine {
+            e.chunks[0].state[1].set_lane(1, f64::NAN);
+        }
+        b.step(&mut engine, &actions(3, 0)).unwrap();
+        assert_eq!(b.terminated, vec![false, true, false]);
+        assert!(!b.truncated[1]);
+        assert_eq!(b.reward[1], NON_FINITE_PENALTY);
+        assert!(b.reward.iter().all(|r| r.is_finite()));
+        assert!(b.obs.iter().all(|o| o.is_finite()));
+        assert!(b.info_mask[1] && !b.info_mask[0]);
+        // The next step resets it and all continues.
+        b.step(&mut engine, &actions(3, 1)).unwrap();
+        assert!(!b.terminated[1] && b.reward[1] == 0.0);
+        b.step(&mut engine, &actions(3, 2)).unwrap();
+        assert!(b.reward.iter().all(|r| r.is_finite() && *r < 0.0));
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+        #[test]
+        fn random_configurations_and_hostile_actions_stay_finite(
+            class in 0usize..8,
+            speed in 5.0f64..200.0,
+            substeps in 1usize..20,
+            tau_index in 0usize..4,
+            liftoff: bool,
+            mass_scale in 0.3f64..3.0,
+            stiffness_scale in 0.3f64..3.0,
+            bump_stop in 0usize..3,
+            actions in proptest::collection::vec(-1e12f32..1e12f32, 2 * 3 * 40),
+        ) {
+            let kw = vec![
+                ("road_class".to_string(), config::Value::Str(["A", "B", "C", "D", "E", "F", "G", "H"][class].into())),
+                ("speed_kmh".to_string(), config::Value::Float(speed)),
+                ("control_dt".to_string(), config::Value::Float(1e-3 * substeps as f64)),
+                ("physics_dt".to_string(), config::Value::Float(1e-3)),
+                ("episode_duration".to_string(), config::Value::Float(1e-3 * substeps as f64 * 15.0)),
+                ("damper_tau".to_string(), config::Value::Float([0.0, 0.0015, 0.008, 0.02][tau_index])),
+                ("tire_liftoff".to_string(), config::Value::Bool(liftoff)),
+                ("bump_stop_stiffness".to_string(), config::Value::Float([0.0, 1e5, 1e6][bump_stop])),
+                ("params".to_string(), config::Value::Map(vec![
+                    ("sprung_mass".into(), 730.0 * mass_scale),
+                    ("spring_stiffness_front".into(), 19_960.0 * stiffness_scale),
+                    ("tire_stiffness_rear".into(), 175_500.0 * stiffness_scale),
+                ])),
+            ];
+            let config = config::env(ModelKind::Half, kw, AutoresetMode::NextStep).unwrap().config;
+            let mut engine = AnyEngine::new(config.clone(), 3, 2, 7).unwrap();
+            let mut b = Buffers::new(&config, 3);
+            engine.reset(Seeds::Base(3), None, &mut b.obs).unwrap();
+            for step in 0..40 {
+                b.step(&mut engine, &actions[6 * step..6 * step + 6]).unwrap();
+                proptest::prop_assert!(b.obs.iter().all(|o| o.is_finite()));
+                proptest::prop_assert!(b.reward.iter().all(|r| r.is_finite()));
+                proptest::prop_assert!(!b.terminated.iter().any(|t| *t));
+                // The normalised damping entries stay within [0, 1]: the commands saturate.
+                for env in 0..3 {
+                    for k in [10, 11] {
+                        let c = b.obs[env * 12 + k];
+                        proptest::prop_assert!((0.0..=1.0).contains(&c));
+                    }
+                }
+            }
         }
     }
 

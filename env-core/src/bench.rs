@@ -33,6 +33,16 @@ impl EngineBuffers {
         &mut self.obs
     }
 
+    /// The observations of the last step.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// The rewards of the last step.
+    pub fn rewards(&self) -> &[f64] {
+        &self.reward
+    }
+
     /// The step buffers.
     pub fn step_buffers(&mut self) -> StepBuffers<'_> {
         StepBuffers {

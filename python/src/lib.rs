@@ -247,6 +247,22 @@ fn rename(mut e: env_core::Error, from: &str, to: &str) -> env_core::Error {
     e
 }
 
+/// Transmissibility of acceleration |A_s(f)| / |A_u(f)| (thesis sections 6.2.1.4, 6.3.1.5) of
+/// two signals sampled every `dt` s: (frequencies in Hz up to `f_max`, ratio).
+#[pyfunction]
+#[pyo3(signature = (sprung, unsprung, dt, f_max=30.0))]
+fn transmissibility<'py>(
+    py: Python<'py>,
+    sprung: Vec<f64>,
+    unsprung: Vec<f64>,
+    dt: f64,
+    f_max: f64,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    env_core::error::require_positive("dt", dt).map_err(value_error)?;
+    let (f, t) = env_core::metrics::transmissibility(&sprung, &unsprung, dt, f_max);
+    Ok((array(py, f), array(py, t)))
+}
+
 /// Geometric-mean Gd(n0) of an ISO 8608 road class (m^3).
 #[pyfunction]
 fn class_gd_n0(road_class: &str) -> PyResult<f64> {
@@ -333,15 +349,28 @@ fn read_actions(action: &Bound<'_, PyAny>, shape: &[usize], out: &mut Vec<f32>) 
         }
         return Ok(());
     }
-    // Anything else: let numpy convert it (lists, other dtypes, scalars, array-likes).
+    // Anything else: let numpy convert it (lists, other dtypes, scalars, array-likes), but only
+    // from integers, reals and objects holding them: not from booleans, complex numbers or
+    // strings, which would convert silently or meaninglessly.
     let numpy = PyModule::import(action.py(), "numpy")?;
-    let converted = numpy
-        .call_method1("asarray", (action, "float64"))
-        .map_err(|e| {
-            PyValueError::new_err(format!(
-                "invalid `action`: must be an array of real numbers ({e})"
-            ))
-        })?;
+    let as_array = numpy.call_method1("asarray", (action,)).map_err(|e| {
+        PyValueError::new_err(format!(
+            "invalid `action`: must be an array of real numbers ({e})"
+        ))
+    })?;
+    let dtype = as_array.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if !matches!(kind.as_str(), "i" | "u" | "f" | "O") {
+        return Err(PyValueError::new_err(format!(
+            "invalid `action`: must be an array of real numbers, got dtype {}",
+            dtype.str()?
+        )));
+    }
+    let converted = as_array.call_method1("astype", ("float64",)).map_err(|e| {
+        PyValueError::new_err(format!(
+            "invalid `action`: must be an array of real numbers ({e})"
+        ))
+    })?;
     let a = converted
         .cast::<PyArrayDyn<f64>>()
         .map_err(|_| PyValueError::new_err("invalid `action`: must be an array of real numbers"))?;
@@ -709,6 +738,39 @@ impl BatchEnv {
         ))
     }
 
+    /// Record sub-environment `index` at every physics step from now on (None to stop).
+    #[pyo3(signature = (index=None))]
+    fn set_trace(&mut self, index: Option<usize>) -> PyResult<()> {
+        self.engine.set_trace(index).map_err(value_error)
+    }
+
+    /// The physics-step record since the last call: dict of arrays (see env_core::batch::Trace);
+    /// per-wheel arrays have shape (T, n_dampers).
+    fn take_trace<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        use env_core::batch::{TRACE_FIELDS, TRACE_WHEEL_FIELDS};
+        let rows = self.engine.take_trace();
+        let w = self.n_dampers;
+        let width = TRACE_FIELDS.len() + w * TRACE_WHEEL_FIELDS.len();
+        let n = rows.len() / width;
+        let d = PyDict::new(py);
+        for (k, name) in TRACE_FIELDS.iter().enumerate() {
+            d.set_item(
+                name,
+                array(py, (0..n).map(|i| rows[i * width + k]).collect()),
+            )?;
+        }
+        for (k, name) in TRACE_WHEEL_FIELDS.iter().enumerate() {
+            let column: Vec<f64> = (0..n)
+                .flat_map(|i| (0..w).map(move |wheel| (i, wheel)))
+                .map(|(i, wheel)| {
+                    rows[i * width + TRACE_FIELDS.len() + wheel * TRACE_WHEEL_FIELDS.len() + k]
+                })
+                .collect();
+            d.set_item(name, per_wheel(py, column, w)?)?;
+        }
+        Ok(d)
+    }
+
     /// The evolving state of every sub-environment, as bytes (for pickling).
     fn save_state<'py>(&mut self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
         pyo3::types::PyBytes::new(py, &self.engine.save_state())
@@ -945,6 +1007,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(iso8608_profile, m)?)?;
     m.add_function(wrap_pyfunction!(class_gd_n0, m)?)?;
+    m.add_function(wrap_pyfunction!(transmissibility, m)?)?;
     m.add_function(wrap_pyfunction!(law_names, m)?)?;
     m.add_function(wrap_pyfunction!(law_info, m)?)?;
     m.add_function(wrap_pyfunction!(vehicle_params, m)?)?;

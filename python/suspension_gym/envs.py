@@ -86,7 +86,9 @@ class SemiActiveSuspensionEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode; ``seed`` makes it fully deterministic. ``options`` are not used."""
-        super().reset(seed=seed)
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValueError(f"invalid `seed`: must be None or a non-negative integer, got {seed!r}")
+        super().reset(seed=None if seed is None else int(seed))
         return self._core.reset_single(seed), {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -109,6 +111,15 @@ class SemiActiveSuspensionEnv(gym.Env):
     def state(self) -> np.ndarray:
         """The physical state vector (see ``suspension_gym.STATE_NAMES``)."""
         return self._core.state(0)
+
+    def set_trace(self, on: bool = True) -> None:
+        """Record every physics step from now on (``on=False`` to stop); see :meth:`take_trace`."""
+        self._core.set_trace(0 if on else None)
+
+    def take_trace(self) -> dict[str, np.ndarray]:
+        """The physics-step record since the last call (the same layout as
+        :meth:`suspension_gym.vector.SemiActiveVectorEnv.take_trace`)."""
+        return self._core.take_trace()
 
     @property
     def control_dt(self) -> float:

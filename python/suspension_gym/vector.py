@@ -105,12 +105,24 @@ class SemiActiveVectorEnv(gym.vector.VectorEnv):
         """The physical state vector of sub-environment ``index``."""
         return self._core.state(index)
 
+    def set_trace(self, index: int | None) -> None:
+        """Record sub-environment ``index`` at every physics step from now on (None to stop)."""
+        self._core.set_trace(index)
+
+    def take_trace(self) -> dict[str, np.ndarray]:
+        """The physics-step record since the last call: ``t``, ``heave``, ``pitch``, ``heave_acc``,
+        ``pitch_acc`` and, shape (T, n_dampers), ``wheel_acc``, ``body_acc``, ``deflection``,
+        ``stroke_velocity``, ``damping``, ``tire_force``, ``road``."""
+        return self._core.take_trace()
+
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all sub-environments, or those of ``options["reset_mask"]``. An integer seed
         seeds sub-environment i with ``seed + i``; a list gives each its own seed."""
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            if seed < 0:
+                raise ValueError(f"invalid `seed`: must be a non-negative integer, got {seed}")
             super().reset(seed=int(seed))
         mask = None
         if options and options.get("reset_mask") is not None:

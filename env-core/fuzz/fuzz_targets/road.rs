@@ -1,0 +1,31 @@
+//! Road generation from arbitrary parameters: never a panic; every accepted profile finite.
+#![no_main]
+use env_core::random::rng_from_seed;
+use env_core::road::{Iso8608, SpectralWeighting, SynthScratch, Synthesizer};
+use libfuzzer_sys::fuzz_target;
+
+fn f64_at(data: &[u8], i: usize) -> f64 {
+    let mut b = [0u8; 8];
+    for (k, byte) in b.iter_mut().enumerate() {
+        *byte = *data.get(i * 8 + k).unwrap_or(&0);
+    }
+    f64::from_le_bytes(b)
+}
+
+fuzz_target!(|data: &[u8]| {
+    let spec = Iso8608 {
+        gd_n0: f64_at(data, 0),
+        waviness: f64_at(data, 1),
+        n_min: f64_at(data, 2),
+        n_max: f64_at(data, 3),
+        weighting: if data.first().is_some_and(|b| b & 1 == 1) { SpectralWeighting::PointSample } else { SpectralWeighting::BinIntegral },
+    };
+    let dx = f64_at(data, 4);
+    let samples = u16::from_le_bytes([*data.get(40).unwrap_or(&0), *data.get(41).unwrap_or(&0)]) as usize;
+    if let Ok(synth) = Synthesizer::new(spec, samples, dx) {
+        let mut out = Vec::new();
+        synth.generate(&mut rng_from_seed(f64_at(data, 6).to_bits()), &mut SynthScratch::default(), &mut out);
+        assert_eq!(out.len(), samples);
+        assert!(out.iter().all(|h| h.is_finite()) || !synth.variance().is_finite());
+    }
+});
