@@ -176,6 +176,17 @@ impl Kwargs {
     }
 }
 
+fn require_speed(name: &str, kmh: f64) -> Result<()> {
+    if kmh.is_finite() && kmh > 0.0 && kmh <= MAX_SPEED_KMH {
+        Ok(())
+    } else {
+        Err(Error::invalid(
+            name,
+            format!("must be a speed in (0, {MAX_SPEED_KMH}] km/h, got {kmh}"),
+        ))
+    }
+}
+
 /// Parse `model`, `preset` and `params` into validated vehicle parameters.
 pub fn vehicle_params(kw: &mut Kwargs, model: ModelKind) -> Result<VehicleParams> {
     let preset = kw.str_or("preset", model.default_preset())?;
@@ -338,13 +349,19 @@ pub fn simulation(entries: Vec<(String, Value)>) -> Result<SimulationConfig> {
     let params = vehicle_params(&mut kw, model)?;
     let options = model_options(&mut kw, true)?;
     let speed_kmh = kw.f64_or("speed_kmh", 60.0)?;
-    crate::error::require_positive("speed_kmh", speed_kmh)?;
+    require_speed("speed_kmh", speed_kmh)?;
     let duration = kw.f64_or("duration", 10.0)?;
     crate::error::require_positive("duration", duration)?;
     let speed = speed_kmh / 3.6;
     let road = road_spec(&mut kw, speed * duration + params.wheelbase() + 1.0)?;
     let seed = kw.i64("seed")?.unwrap_or(0);
     let dt = kw.f64_or("dt", 1e-4)?;
+    if dt.is_finite() && dt > 0.0 && dt < MIN_STEP {
+        return Err(Error::invalid(
+            "dt",
+            format!("must be at least {MIN_STEP} s, got {dt}"),
+        ));
+    }
     let damper_tau = kw.f64_or("damper_tau", 0.0)?;
     let controller = controller(&mut kw, "passive", model)?;
     kw.finish("simulate()")?;
@@ -438,6 +455,12 @@ pub struct EnvSettings {
     pub num_threads: Option<usize>,
 }
 
+/// Shortest integration or control step accepted (s): below it the ISO 2631 weighting filter
+/// and the time base lose precision, and nothing physical needs it.
+pub const MIN_STEP: f64 = 1e-6;
+/// Highest speed accepted (km/h).
+pub const MAX_SPEED_KMH: f64 = 500.0;
+
 /// Default control period (s).
 pub const DEFAULT_CONTROL_DT: f64 = 0.01;
 /// Default physics step (s).
@@ -480,19 +503,21 @@ pub fn env(
                     format!("must be (low, high) in km/h, got {} values", r.len()),
                 ));
             }
+            require_speed("speed_kmh_range", r[0])?;
+            require_speed("speed_kmh_range", r[1])?;
             (r[0] / 3.6, r[1] / 3.6)
         }
         (s, None) => {
             let s = s.unwrap_or(60.0);
-            crate::error::require_positive("speed_kmh", s)?;
+            require_speed("speed_kmh", s)?;
             (s / 3.6, s / 3.6)
         }
     };
 
     let control_dt = kw.f64_or("control_dt", DEFAULT_CONTROL_DT)?;
-    crate::error::require_positive("control_dt", control_dt)?;
+    crate::error::require_in_range("control_dt", control_dt, MIN_STEP, 1.0)?;
     let physics_dt = kw.f64_or("physics_dt", DEFAULT_PHYSICS_DT)?;
-    crate::error::require_positive("physics_dt", physics_dt)?;
+    crate::error::require_in_range("physics_dt", physics_dt, MIN_STEP, 1.0)?;
     let substeps = whole_ratio(control_dt, physics_dt).ok_or_else(|| {
         Error::invalid("physics_dt", format!("control_dt ({control_dt} s) must be a whole multiple of physics_dt ({physics_dt} s)"))
     })?;

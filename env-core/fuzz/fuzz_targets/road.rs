@@ -18,13 +18,22 @@ fuzz_target!(|data: &[u8]| {
         waviness: f64_at(data, 1),
         n_min: f64_at(data, 2),
         n_max: f64_at(data, 3),
-        weighting: if data.first().is_some_and(|b| b & 1 == 1) { SpectralWeighting::PointSample } else { SpectralWeighting::BinIntegral },
+        weighting: if data.first().is_some_and(|b| b & 1 == 1) {
+            SpectralWeighting::PointSample
+        } else {
+            SpectralWeighting::BinIntegral
+        },
     };
     let dx = f64_at(data, 4);
-    let samples = u16::from_le_bytes([*data.get(40).unwrap_or(&0), *data.get(41).unwrap_or(&0)]) as usize;
+    let samples =
+        u16::from_le_bytes([*data.get(40).unwrap_or(&0), *data.get(41).unwrap_or(&0)]) as usize;
     if let Ok(synth) = Synthesizer::new(spec, samples, dx) {
         let mut out = Vec::new();
-        synth.generate(&mut rng_from_seed(f64_at(data, 6).to_bits()), &mut SynthScratch::default(), &mut out);
+        synth.generate(
+            &mut rng_from_seed(f64_at(data, 6).to_bits()),
+            &mut SynthScratch::default(),
+            &mut out,
+        );
         assert_eq!(out.len(), samples);
         assert!(out.iter().all(|h| h.is_finite()) || !synth.variance().is_finite());
     }

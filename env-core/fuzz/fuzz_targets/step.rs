@@ -16,7 +16,11 @@ fn f64_at(data: &[u8], i: usize) -> f64 {
 }
 
 fuzz_target!(|data: &[u8]| {
-    let model = if data.first().is_some_and(|b| b & 1 == 1) { ModelKind::Half } else { ModelKind::Quarter };
+    let model = if data.first().is_some_and(|b| b & 1 == 1) {
+        ModelKind::Half
+    } else {
+        ModelKind::Quarter
+    };
     let classes = ["A", "B", "C", "D", "E", "F", "G", "H", "Z", ""];
     let class = classes[*data.get(1).unwrap_or(&0) as usize % classes.len()];
     let kw = vec![
@@ -26,18 +30,30 @@ fuzz_target!(|data: &[u8]| {
         ("physics_dt".to_string(), Value::Float(f64_at(data, 3))),
         ("damper_tau".to_string(), Value::Float(f64_at(data, 4))),
         ("travel_limit".to_string(), Value::Float(f64_at(data, 5))),
-        ("episode_duration".to_string(), Value::Float(f64_at(data, 6).abs().min(0.5))),
-        ("params".to_string(), Value::Map(vec![("sprung_mass".into(), f64_at(data, 7))])),
+        (
+            "episode_duration".to_string(),
+            Value::Float(f64_at(data, 6).abs().min(0.5)),
+        ),
+        (
+            "params".to_string(),
+            Value::Map(vec![("sprung_mass".into(), f64_at(data, 7))]),
+        ),
     ];
-    let Ok(settings) = config::env(model, kw, AutoresetMode::NextStep) else { return };
+    let Ok(settings) = config::env(model, kw, AutoresetMode::NextStep) else {
+        return;
+    };
     let config = settings.config;
-    // Keep each run short.
-    if config.substeps > 200 || config.episode_steps > 200 {
+    // Keep each run short (long roads take long to synthesise, which is not what this probes).
+    if config.substeps > 200 || config.episode_steps > 200 || config.speed_range.1 > 100.0 {
         return;
     }
-    let Ok(mut engine) = AnyEngine::new(config.clone(), 2, 1, 0) else { return };
+    let Ok(mut engine) = AnyEngine::new(config.clone(), 2, 1, 0) else {
+        return;
+    };
     let mut buffers = EngineBuffers::new(&config, 2);
-    engine.reset(Seeds::Base(1), None, buffers.obs_mut()).unwrap();
+    engine
+        .reset(Seeds::Base(1), None, buffers.obs_mut())
+        .unwrap();
     let w = config.n_dampers();
     for chunk in data.get(64..).unwrap_or(&[]).chunks(4 * 2 * w).take(50) {
         let actions: Vec<f32> = (0..2 * w)

@@ -478,7 +478,16 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         let mut limit = f64::INFINITY;
         for point in &points {
             for c in [&c_min, &c_max] {
-                for lambda in self.state_matrix(point, c).complex_eigenvalues().iter() {
+                let a = self.state_matrix(point, c);
+                // Absurd (if positive) parameters, e.g. a sprung mass of 1e-320 kg, overflow the
+                // matrix; and the Schur iteration is bounded, lest it never converge.
+                if !a.iter().all(|x| x.is_finite()) {
+                    return 0.0;
+                }
+                let Some(schur) = nalgebra::linalg::Schur::try_new(a, f64::EPSILON, 10_000) else {
+                    return 0.0;
+                };
+                for lambda in schur.complex_eigenvalues().iter() {
                     limit = limit.min(rk4_stable_step(lambda.re, lambda.im));
                 }
             }
@@ -490,6 +499,12 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     pub fn check_step(&self, name: &str, dt: f64) -> Result<()> {
         crate::error::require_positive(name, dt)?;
         let limit = self.max_stable_dt();
+        if limit == 0.0 {
+            return Err(Error::invalid(
+                name,
+                "no step is stable: the parameters make the model numerically degenerate (check the masses and stiffnesses)",
+            ));
+        }
         if dt >= limit {
             return Err(Error::invalid(
                 name,
@@ -564,6 +579,19 @@ mod stiffness_tests {
         let soft =
             QuarterCar::new(&VehicleParams::thesis_quarter(), ModelOptions::default()).unwrap();
         assert!(quarter.max_stable_dt() < 0.5 * soft.max_stable_dt());
+    }
+
+    #[test]
+    fn absurd_parameters_are_rejected_not_looped_on() {
+        // Found by fuzzing: a subnormal sprung mass made the eigenvalue iteration spin forever.
+        let mut p = VehicleParams::thesis_quarter();
+        p.sprung_mass = 5e-320;
+        let car = QuarterCar::new(&p, ModelOptions::default()).unwrap();
+        assert_eq!(car.max_stable_dt(), 0.0);
+        assert_eq!(
+            car.check_step("physics_dt", 1e-3).unwrap_err().name,
+            "physics_dt"
+        );
     }
 
     #[test]
