@@ -2,8 +2,7 @@
 //! one control step of a single environment, and one control step of a batch.
 //! `cargo bench -p env-core`.
 use criterion::{Criterion, criterion_group, criterion_main};
-use env_core::batch::{AnyEngine, AutoresetMode, EnvConfig, LANES, Seeds};
-use env_core::bench::EngineBuffers;
+use env_core::batch::{AnyEngine, AutoresetMode, EngineBuffers, EnvConfig, LANES, Seeds};
 use env_core::integrate::{StageTime, rk4_step};
 use env_core::model::ModelOptions;
 use env_core::model::half_car::HalfCar;
@@ -33,7 +32,7 @@ fn engine(n: usize, threads: usize) -> (AnyEngine, EngineBuffers, Vec<f32>) {
     let mut engine = AnyEngine::new(config.clone(), n, threads, 0).unwrap();
     let mut buffers = EngineBuffers::new(&config, n);
     engine
-        .reset(Seeds::Base(0), None, buffers.obs_mut())
+        .reset(Seeds::Base(0), None, &mut buffers.obs)
         .unwrap();
     let actions = vec![1500.0f32; 2 * n];
     (engine, buffers, actions)

@@ -1,5 +1,5 @@
 //! Print the mean reward terms per step of the passive car on the default road.
-use env_core::batch::{AnyEngine, AutoresetMode, Seeds, StepBuffers};
+use env_core::batch::{AnyEngine, AutoresetMode, EngineBuffers, Seeds};
 use env_core::config;
 use env_core::params::ModelKind;
 
@@ -11,32 +11,14 @@ fn main() {
         let n = 64;
         let w = cfg.n_dampers();
         let mut engine = AnyEngine::new(cfg.clone(), n, 2, 1).unwrap();
-        let obs_dim = cfg.obs_dim();
-        let mut obs = vec![0f32; n * obs_dim];
-        engine.reset(Seeds::Base(0), None, &mut obs).unwrap();
+        let mut b = EngineBuffers::new(&cfg, n);
+        engine.reset(Seeds::Base(0), None, &mut b.obs).unwrap();
         let c: Vec<f32> = (0..n)
             .flat_map(|_| (0..w).map(|k| cfg.params.axles[k].c_sky as f32))
             .collect();
-        let mut reward = vec![0.0; n];
-        let (mut te, mut tr, mut im) = (vec![false; n], vec![false; n], vec![false; n]);
-        let mut info = vec![0.0; n * names.len()];
-        let mut fo = vec![0f32; n * obs_dim];
         let t = std::time::Instant::now();
         for _ in 0..cfg.episode_steps {
-            engine
-                .step(
-                    &c,
-                    StepBuffers {
-                        obs: &mut obs,
-                        reward: &mut reward,
-                        terminated: &mut te,
-                        truncated: &mut tr,
-                        info: &mut info,
-                        info_mask: &mut im,
-                        final_obs: &mut fo,
-                    },
-                )
-                .unwrap();
+            engine.step(&c, b.step_buffers()).unwrap();
         }
         let el = t.elapsed().as_secs_f64();
         println!(
@@ -45,7 +27,7 @@ fn main() {
             (n * cfg.episode_steps) as f64 / el
         );
         for (j, name) in names.iter().enumerate() {
-            let mean: f64 = (0..n).map(|i| info[i * names.len() + j]).sum::<f64>() / n as f64;
+            let mean: f64 = (0..n).map(|i| b.info[i * names.len() + j]).sum::<f64>() / n as f64;
             let per_step = if name.starts_with("reward_") || name == "episode_return" {
                 mean / cfg.episode_steps as f64
             } else {

@@ -360,6 +360,53 @@ pub struct StepBuffers<'a> {
     pub final_obs: &'a mut [f32],
 }
 
+/// Owned buffers for the results of [`Engine::step`] (what [`StepBuffers`] borrows).
+#[derive(Clone, Debug, Default)]
+pub struct EngineBuffers {
+    /// Observations, N x obs_dim.
+    pub obs: Vec<f32>,
+    /// Rewards, N.
+    pub reward: Vec<f64>,
+    /// Terminated flags, N.
+    pub terminated: Vec<bool>,
+    /// Truncated flags, N.
+    pub truncated: Vec<bool>,
+    /// Episode values, N x info_names().len().
+    pub info: Vec<f64>,
+    /// Which rows of `info` are set, N.
+    pub info_mask: Vec<bool>,
+    /// Final observations (SAME_STEP), N x obs_dim.
+    pub final_obs: Vec<f32>,
+}
+
+impl EngineBuffers {
+    /// Buffers for `n` sub-environments of `config`.
+    pub fn new(config: &EnvConfig, n: usize) -> Self {
+        Self {
+            obs: vec![0.0; n * config.obs_dim()],
+            reward: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            info: vec![0.0; n * config.info_names().len()],
+            info_mask: vec![false; n],
+            final_obs: vec![0.0; n * config.obs_dim()],
+        }
+    }
+
+    /// The step buffers.
+    pub fn step_buffers(&mut self) -> StepBuffers<'_> {
+        StepBuffers {
+            obs: &mut self.obs,
+            reward: &mut self.reward,
+            terminated: &mut self.terminated,
+            truncated: &mut self.truncated,
+            info: &mut self.info,
+            info_mask: &mut self.info_mask,
+            final_obs: &mut self.final_obs,
+        }
+    }
+}
+
 /// Per-sub-environment data outside the vectorised hot loop.
 #[derive(Clone, Debug)]
 struct Slot {
@@ -1565,41 +1612,11 @@ mod tests {
     use super::*;
     use crate::config;
 
-    struct Buffers {
-        obs: Vec<f32>,
-        reward: Vec<f64>,
-        terminated: Vec<bool>,
-        truncated: Vec<bool>,
-        info: Vec<f64>,
-        info_mask: Vec<bool>,
-        final_obs: Vec<f32>,
-    }
+    type Buffers = EngineBuffers;
 
-    impl Buffers {
-        fn new(config: &EnvConfig, n: usize) -> Self {
-            Self {
-                obs: vec![0.0; n * config.obs_dim()],
-                reward: vec![0.0; n],
-                terminated: vec![false; n],
-                truncated: vec![false; n],
-                info: vec![0.0; n * config.info_names().len()],
-                info_mask: vec![false; n],
-                final_obs: vec![0.0; n * config.obs_dim()],
-            }
-        }
+    impl EngineBuffers {
         fn step(&mut self, engine: &mut AnyEngine, actions: &[f32]) -> Result<()> {
-            engine.step(
-                actions,
-                StepBuffers {
-                    obs: &mut self.obs,
-                    reward: &mut self.reward,
-                    terminated: &mut self.terminated,
-                    truncated: &mut self.truncated,
-                    info: &mut self.info,
-                    info_mask: &mut self.info_mask,
-                    final_obs: &mut self.final_obs,
-                },
-            )
+            engine.step(actions, self.step_buffers())
         }
     }
 

@@ -382,7 +382,7 @@ pub fn simulation(entries: Vec<(String, Value)>) -> Result<SimulationConfig> {
 mod tests {
     use super::*;
 
-    fn kw(pairs: &[(&str, Value)]) -> Vec<(String, Value)> {
+    pub(super) fn kw(pairs: &[(&str, Value)]) -> Vec<(String, Value)> {
         pairs
             .iter()
             .map(|(k, v)| (k.to_string(), v.clone()))
@@ -660,12 +660,7 @@ mod env_tests {
     use super::*;
     use crate::batch::AutoresetMode;
 
-    fn kw(pairs: &[(&str, Value)]) -> Vec<(String, Value)> {
-        pairs
-            .iter()
-            .map(|(k, v)| (k.to_string(), v.clone()))
-            .collect()
-    }
+    use super::tests::kw;
 
     #[test]
     fn defaults() {

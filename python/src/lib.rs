@@ -12,7 +12,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
-use env_core::batch::{AnyEngine, AutoresetMode, Seeds, StepBuffers};
+use env_core::batch::{AnyEngine, AutoresetMode, EngineBuffers, Seeds, StepBuffers};
 use env_core::config::{self, Kwargs, Value};
 use env_core::control::policy::ObservationPolicy;
 use env_core::control::{Controller, Law};
@@ -302,21 +302,7 @@ fn vehicle_params<'py>(
     params: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = ModelKind::parse(model).map_err(value_error)?;
-    let overrides = match params {
-        None => Vec::new(),
-        Some(p) => match to_value("params", p)? {
-            Value::Map(m) => m,
-            Value::None => Vec::new(),
-            _ => {
-                return Err(PyValueError::new_err(
-                    "invalid `params`: must be a dict of names to numbers",
-                ));
-            }
-        },
-    };
-    let p = VehicleParams::preset(preset.unwrap_or(model.default_preset()), model)
-        .and_then(|p| p.with_overrides(&overrides))
-        .map_err(value_error)?;
+    let p = params_from(model, preset, params)?;
     let d = PyDict::new(py);
     for name in p.names() {
         d.set_item(&name, p.get(&name).map_err(value_error)?)?;
@@ -431,16 +417,10 @@ struct BatchEnv {
     obs_dim: usize,
     n_dampers: usize,
     info_names: Vec<String>,
-    // Buffers of the single-environment fast path.
     actions: Vec<f32>,
     seeds: Vec<u64>,
-    obs: Vec<f32>,
-    reward: Vec<f64>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
-    info: Vec<f64>,
-    info_mask: Vec<bool>,
-    final_obs: Vec<f32>,
+    /// Buffers of the single-environment calls (empty for a batch).
+    single: EngineBuffers,
 }
 
 #[pymethods]
@@ -473,8 +453,7 @@ impl BatchEnv {
         let config = engine.config();
         let (obs_dim, n_dampers, info_names) =
             (config.obs_dim(), config.n_dampers(), config.info_names());
-        let n_info = info_names.len();
-        let single = if n == 1 { 1 } else { 0 };
+        let single = EngineBuffers::new(config, if n == 1 { 1 } else { 0 });
         Ok(Self {
             engine,
             obs_dim,
@@ -482,13 +461,7 @@ impl BatchEnv {
             info_names,
             actions: Vec::new(),
             seeds: Vec::new(),
-            obs: vec![0.0; single * obs_dim],
-            reward: vec![0.0; single],
-            terminated: vec![false; single],
-            truncated: vec![false; single],
-            info: vec![0.0; single * n_info],
-            info_mask: vec![false; single],
-            final_obs: vec![0.0; single * obs_dim],
+            single,
         })
     }
 
@@ -689,9 +662,9 @@ impl BatchEnv {
             None => Seeds::Continue,
         };
         self.engine
-            .reset(seeds, None, &mut self.obs)
+            .reset(seeds, None, &mut self.single.obs)
             .map_err(value_error)?;
-        Ok(PyArray1::from_slice(py, &self.obs))
+        Ok(PyArray1::from_slice(py, &self.single.obs))
     }
 
     /// Single-environment step: (obs, reward, terminated, truncated, info dict or None).
@@ -708,21 +681,13 @@ impl BatchEnv {
     )> {
         self.require_single()?;
         read_actions(action, &[self.n_dampers], &mut self.actions)?;
-        let buffers = StepBuffers {
-            obs: &mut self.obs,
-            reward: &mut self.reward,
-            terminated: &mut self.terminated,
-            truncated: &mut self.truncated,
-            info: &mut self.info,
-            info_mask: &mut self.info_mask,
-            final_obs: &mut self.final_obs,
-        };
         self.engine
-            .step(&self.actions, buffers)
+            .step(&self.actions, self.single.step_buffers())
             .map_err(value_error)?;
-        let info = if self.info_mask[0] {
+        let b = &self.single;
+        let info = if b.info_mask[0] {
             let d = PyDict::new(py);
-            for (name, value) in self.info_names.iter().zip(&self.info) {
+            for (name, value) in self.info_names.iter().zip(&b.info) {
                 d.set_item(name, *value)?;
             }
             Some(d)
@@ -730,10 +695,10 @@ impl BatchEnv {
             None
         };
         Ok((
-            PyArray1::from_slice(py, &self.obs),
-            self.reward[0],
-            self.terminated[0],
-            self.truncated[0],
+            PyArray1::from_slice(py, &b.obs),
+            b.reward[0],
+            b.terminated[0],
+            b.truncated[0],
             info,
         ))
     }
@@ -784,15 +749,15 @@ impl BatchEnv {
 
     /// The single-environment observation buffer (a copy).
     fn last_obs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
-        PyArray1::from_slice(py, &self.obs)
+        PyArray1::from_slice(py, &self.single.obs)
     }
 
     /// Set the single-environment observation buffer (after a restore).
     fn set_last_obs(&mut self, obs: Vec<f32>) -> PyResult<()> {
-        if obs.len() != self.obs.len() {
+        if obs.len() != self.single.obs.len() {
             return Err(PyValueError::new_err("invalid `obs`: wrong length"));
         }
-        self.obs = obs;
+        self.single.obs = obs;
         Ok(())
     }
 }
@@ -827,7 +792,12 @@ fn engine_throughput(
         .map_err(value_error)
 }
 
-fn params_from(model: ModelKind, params: Option<&Bound<'_, PyAny>>) -> PyResult<VehicleParams> {
+/// Vehicle parameters of `preset` (default: the model's) with the overrides of a `params` dict.
+fn params_from(
+    model: ModelKind,
+    preset: Option<&str>,
+    params: Option<&Bound<'_, PyAny>>,
+) -> PyResult<VehicleParams> {
     let overrides = match params {
         None => Vec::new(),
         Some(p) => match to_value("params", p)? {
@@ -840,7 +810,7 @@ fn params_from(model: ModelKind, params: Option<&Bound<'_, PyAny>>) -> PyResult<
             }
         },
     };
-    VehicleParams::preset(model.default_preset(), model)
+    VehicleParams::preset(preset.unwrap_or(model.default_preset()), model)
         .and_then(|p| p.with_overrides(&overrides))
         .map_err(value_error)
 }
@@ -869,7 +839,7 @@ impl Policy {
         lqr_gain: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         let model = ModelKind::parse(model).map_err(value_error)?;
-        let params = params_from(model, params)?;
+        let params = params_from(model, None, params)?;
         let law_params = match controller_params
             .map(|p| to_value("controller_params", p))
             .transpose()?
@@ -965,7 +935,7 @@ fn linear_model<'py>(
     Vec<String>,
 )> {
     let kind = ModelKind::parse(model).map_err(value_error)?;
-    let params = params_from(kind, params)?;
+    let params = params_from(kind, None, params)?;
     let options = env_core::model::ModelOptions {
         tire_liftoff: false,
         travel_limit,

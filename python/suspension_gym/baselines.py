@@ -25,22 +25,11 @@ import numpy as np
 
 from . import _core
 
-#: The thesis' laws (chapter 4, Table 6.1) in the order of chapter 6, then the laws beyond it.
-THESIS_NAMES = (
-    "passive",
-    "skyhook_on_off",
-    "skyhook_continuous",
-    "groundhook_on_off",
-    "groundhook_continuous",
-    "balance_on_off",
-    "balance_continuous",
-    "hybrid_sh_gh",
-    "hybrid_sh_b",
-    "hybrid_gh_b",
-    "hybrid_sh_gh_b",
-)
-#: Every baseline law.
-NAMES = THESIS_NAMES + ("add", "mixed_sh_add", "clipped_lqr")
+#: Every baseline law: the per-damper laws of the Rust core (the thesis' chapter 4 with the
+#: weights of Table 6.1, then ADD and mixed SH-ADD), and the clipped LQR.
+NAMES = tuple(_core.law_names()) + ("clipped_lqr",)
+#: The thesis' laws: passive and the ten of chapter 4.
+THESIS_NAMES = NAMES[: NAMES.index("hybrid_sh_gh_b") + 1]
 
 #: Default cost of the clipped LQR's actuator force, per N^2 (the other weights are the
 #: environment's reward weights). Chosen so that the regulator's forces stay within the range

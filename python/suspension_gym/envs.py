@@ -54,7 +54,33 @@ def make_spaces(core: _core.BatchEnv) -> tuple[spaces.Box, spaces.Box]:
 _VECTOR_ONLY = ("num_threads", "autoreset_mode")
 
 
-class SemiActiveSuspensionEnv(gym.Env):
+class EngineAttributes:
+    """Read-only facts of the engine behind an environment (single or vector)."""
+
+    _core: _core.BatchEnv
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The vehicle parameters in use (SI units)."""
+        return self._core.params
+
+    @property
+    def reward_weights(self) -> dict[str, float]:
+        """The reward weights in use."""
+        return self._core.reward_weights
+
+    @property
+    def episode_steps(self) -> int:
+        """Control steps per episode."""
+        return self._core.episode_steps
+
+    @property
+    def control_dt(self) -> float:
+        """Control period (s)."""
+        return self._core.control_dt
+
+
+class SemiActiveSuspensionEnv(EngineAttributes, gym.Env):
     """A semi-active suspension: the action is the damping coefficient of each damper.
 
     Observation (float32), per damper, front then rear: body velocity at the mount (m/s),
@@ -98,16 +124,6 @@ class SemiActiveSuspensionEnv(gym.Env):
         return obs, reward, terminated, truncated, ({} if info is None else info)
 
     @property
-    def params(self) -> dict[str, float]:
-        """The vehicle parameters in use (SI units)."""
-        return self._core.params
-
-    @property
-    def reward_weights(self) -> dict[str, float]:
-        """The reward weights in use."""
-        return self._core.reward_weights
-
-    @property
     def state(self) -> np.ndarray:
         """The physical state vector (see ``suspension_gym.STATE_NAMES``)."""
         return self._core.state(0)
@@ -120,16 +136,6 @@ class SemiActiveSuspensionEnv(gym.Env):
         """The physics-step record since the last call (the same layout as
         :meth:`suspension_gym.vector.SemiActiveVectorEnv.take_trace`)."""
         return self._core.take_trace()
-
-    @property
-    def control_dt(self) -> float:
-        """Control period (s)."""
-        return self._core.control_dt
-
-    @property
-    def episode_steps(self) -> int:
-        """Control steps per episode."""
-        return self._core.episode_steps
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()

@@ -19,10 +19,10 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from .envs import make_spaces
+from .envs import EngineAttributes, make_spaces
 
 
-class SemiActiveVectorEnv(gym.vector.VectorEnv):
+class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
     """N semi-active suspensions stepped together in Rust, the GIL released, over rayon threads."""
 
     model = "half"
@@ -80,26 +80,6 @@ class SemiActiveVectorEnv(gym.vector.VectorEnv):
     def num_threads(self) -> int:
         """Worker threads of the engine."""
         return self._core.num_threads
-
-    @property
-    def params(self) -> dict[str, float]:
-        """The vehicle parameters in use (SI units)."""
-        return self._core.params
-
-    @property
-    def reward_weights(self) -> dict[str, float]:
-        """The reward weights in use."""
-        return self._core.reward_weights
-
-    @property
-    def episode_steps(self) -> int:
-        """Control steps per episode."""
-        return self._core.episode_steps
-
-    @property
-    def control_dt(self) -> float:
-        """Control period (s)."""
-        return self._core.control_dt
 
     def state(self, index: int) -> np.ndarray:
         """The physical state vector of sub-environment ``index``."""

@@ -4,13 +4,9 @@ use env_core::random::rng_from_seed;
 use env_core::road::{Iso8608, SpectralWeighting, SynthScratch, Synthesizer};
 use libfuzzer_sys::fuzz_target;
 
-fn f64_at(data: &[u8], i: usize) -> f64 {
-    let mut b = [0u8; 8];
-    for (k, byte) in b.iter_mut().enumerate() {
-        *byte = *data.get(i * 8 + k).unwrap_or(&0);
-    }
-    f64::from_le_bytes(b)
-}
+#[path = "common.rs"]
+mod common;
+use common::f64_at;
 
 fuzz_target!(|data: &[u8]| {
     let spec = Iso8608 {

@@ -1,19 +1,14 @@
 //! Environment construction and stepping from arbitrary keywords and actions: never a panic;
 //! accepted configurations give finite observations and rewards, invalid actions an error.
 #![no_main]
-use env_core::batch::{AnyEngine, AutoresetMode, Seeds};
-use env_core::bench::EngineBuffers;
+use env_core::batch::{AnyEngine, AutoresetMode, EngineBuffers, Seeds};
 use env_core::config::{self, Value};
 use env_core::params::ModelKind;
 use libfuzzer_sys::fuzz_target;
 
-fn f64_at(data: &[u8], i: usize) -> f64 {
-    let mut b = [0u8; 8];
-    for (k, byte) in b.iter_mut().enumerate() {
-        *byte = *data.get(i * 8 + k).unwrap_or(&0);
-    }
-    f64::from_le_bytes(b)
-}
+#[path = "common.rs"]
+mod common;
+use common::f64_at;
 
 fuzz_target!(|data: &[u8]| {
     let model = if data.first().is_some_and(|b| b & 1 == 1) {
@@ -52,7 +47,7 @@ fuzz_target!(|data: &[u8]| {
     };
     let mut buffers = EngineBuffers::new(&config, 2);
     engine
-        .reset(Seeds::Base(1), None, buffers.obs_mut())
+        .reset(Seeds::Base(1), None, &mut buffers.obs)
         .unwrap();
     let w = config.n_dampers();
     for chunk in data.get(64..).unwrap_or(&[]).chunks(4 * 2 * w).take(50) {
@@ -64,8 +59,8 @@ fuzz_target!(|data: &[u8]| {
             .collect();
         match engine.step(&actions, buffers.step_buffers()) {
             Ok(()) => {
-                assert!(buffers.obs().iter().all(|o| o.is_finite()));
-                assert!(buffers.rewards().iter().all(|r| r.is_finite()));
+                assert!(&buffers.obs.iter().all(|o| o.is_finite()));
+                assert!(&buffers.reward.iter().all(|r| r.is_finite()));
             }
             Err(e) => assert_eq!(e.name, "action"),
         }
