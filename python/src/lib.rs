@@ -17,8 +17,7 @@ use env_core::config::{self, Kwargs, Value};
 use env_core::control::policy::ObservationPolicy;
 use env_core::control::{Controller, Law};
 use env_core::params::{ModelKind, VehicleParams};
-use env_core::random::rng_from_seed;
-use env_core::road::{SynthScratch, Synthesizer};
+use env_core::road::Synthesizer;
 
 fn weights_dict<'py>(
     py: Python<'py>,
@@ -228,15 +227,7 @@ fn iso8608_profile<'py>(
     };
     let (synth, seed) = build(&mut kw).map_err(value_error)?;
     kw.finish("roads.iso8608()").map_err(value_error)?;
-    let heights = py.detach(|| {
-        let mut out = Vec::new();
-        synth.generate(
-            &mut rng_from_seed(seed),
-            &mut SynthScratch::default(),
-            &mut out,
-        );
-        out
-    });
+    let heights = py.detach(|| synth.generate_seeded(seed));
     Ok(array(py, heights))
 }
 

@@ -287,6 +287,17 @@ impl Synthesizer {
         self.half_amplitudes.iter().map(|h| 2.0 * h * h).sum()
     }
 
+    /// A new profile drawn from a generator seeded with `seed`.
+    pub fn generate_seeded(&self, seed: u64) -> Vec<f64> {
+        let mut out = Vec::new();
+        self.generate(
+            &mut crate::random::rng_from_seed(seed),
+            &mut SynthScratch::default(),
+            &mut out,
+        );
+        out
+    }
+
     /// Write a new profile (heights in m, `n_samples` of them) into `out`, drawing one uniform
     /// phase per term from `rng`, lowest spatial frequency first.
     pub fn generate(&self, rng: &mut EnvRng, scratch: &mut SynthScratch, out: &mut Vec<f64>) {
@@ -331,18 +342,10 @@ pub fn next_fast_len(n: usize) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::random::rng_from_seed;
     use realfft::RealFftPlanner;
 
     fn profile(spec: Iso8608, n: usize, dx: f64, seed: u64) -> Vec<f64> {
-        let synth = Synthesizer::new(spec, n, dx).unwrap();
-        let mut out = Vec::new();
-        synth.generate(
-            &mut rng_from_seed(seed),
-            &mut SynthScratch::default(),
-            &mut out,
-        );
-        out
+        Synthesizer::new(spec, n, dx).unwrap().generate_seeded(seed)
     }
 
     fn rms(x: &[f64]) -> f64 {
