@@ -13,7 +13,6 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
-import suspension_gym
 from suspension_gym import HALF_CAR_ID, QUARTER_CAR_ID
 
 IDS = (HALF_CAR_ID, QUARTER_CAR_ID)
