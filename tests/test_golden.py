@@ -57,6 +57,26 @@ CONFIGURATIONS = {
         "suspension_gym/SemiActiveQuarterCar-v0",
         {"num_threads": 1, "max_episode_steps": 77, "road_class": "B", "speed_kmh": 30},
     ),
+    "full default": ("suspension_gym/SemiActiveFullCar-v0", {}),
+    "full anti-roll bars, lag, bump stops, random classes and speeds, full obs, 2 threads": (
+        "suspension_gym/SemiActiveFullCar-v0",
+        {
+            "params": {"anti_roll_stiffness_front": 2e4, "anti_roll_stiffness_rear": 1e4},
+            "track_coherence": "independent",
+            "damper_tau": 0.008,
+            "bump_stop_stiffness": 2e5,
+            "travel_limit": 0.05,
+            "road_class_choices": ["B", "D"],
+            "speed_kmh_range": [30.0, 120.0],
+            "episode_duration": 2.0,
+            "observation_mode": "full",
+            "num_threads": 2,
+        },
+    ),
+    "full bump on the left, same_step": (
+        "suspension_gym/SemiActiveFullCar-v0",
+        {"road": "bump", "bump_side": "left", "autoreset_mode": AutoresetMode.SAME_STEP, "episode_duration": 3.0},
+    ),
 }
 
 

@@ -91,6 +91,21 @@ pub struct Kinematics<T, const W: usize> {
     pub wheel_displacement: [T; W],
 }
 
+/// The kinematic signals at one suspension (the entries of [`Kinematics`] for one wheel).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WheelKinematics<T> {
+    /// Absolute vertical velocity of the body at the mount, V_abs (m/s).
+    pub body_velocity: T,
+    /// Stroke velocity V_rel (m/s).
+    pub stroke_velocity: T,
+    /// Stroke D_rel (m).
+    pub stroke: T,
+    /// Absolute vertical wheel velocity x2_dot (m/s).
+    pub wheel_velocity: T,
+    /// Wheel displacement x2 (m).
+    pub wheel_displacement: T,
+}
+
 /// Everything one evaluation of the equations of motion yields besides the state derivative.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Outputs<T, const W: usize> {
@@ -276,39 +291,45 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     /// Kinematic signals of the state `s`.
     #[inline(always)]
     pub fn kinematics<T: Real>(&self, s: &[T; S]) -> Kinematics<T, W> {
-        let heave = s[0];
-        let heave_velocity = s[1];
-        let mut k = Kinematics {
-            body_velocity: [heave_velocity; W],
-            stroke_velocity: [T::splat(0.0); W],
-            stroke: [T::splat(0.0); W],
-            wheel_velocity: [T::splat(0.0); W],
-            wheel_displacement: [T::splat(0.0); W],
-        };
-        for w in 0..W {
-            let (mut mount, mut mount_velocity) = if Self::HAS_PITCH {
-                // Mount displacement and velocity x1 -/+ d*theta (eqs 4.10-4.11).
-                (
-                    heave + s[2] * self.pitch_lever[w],
-                    heave_velocity + s[3] * self.pitch_lever[w],
-                )
-            } else {
-                (heave, heave_velocity)
-            };
-            if Self::HAS_ROLL {
-                // ... +/- (t/2) phi (full_car.rs).
-                mount += s[4] * self.roll_lever[w];
-                mount_velocity += s[5] * self.roll_lever[w];
-            }
-            let x2 = s[Self::WHEEL_OFFSET + 2 * w];
-            let v2 = s[Self::WHEEL_OFFSET + 2 * w + 1];
-            k.body_velocity[w] = mount_velocity;
-            k.stroke[w] = mount - x2; // D_rel, eqs 4.32-4.33
-            k.stroke_velocity[w] = mount_velocity - v2; // V_rel, eqs 4.12-4.13
-            k.wheel_velocity[w] = v2;
-            k.wheel_displacement[w] = x2;
+        let at: [WheelKinematics<T>; W] = std::array::from_fn(|w| self.wheel_kinematics(s, w));
+        Kinematics {
+            body_velocity: std::array::from_fn(|w| at[w].body_velocity),
+            stroke_velocity: std::array::from_fn(|w| at[w].stroke_velocity),
+            stroke: std::array::from_fn(|w| at[w].stroke),
+            wheel_velocity: std::array::from_fn(|w| at[w].wheel_velocity),
+            wheel_displacement: std::array::from_fn(|w| at[w].wheel_displacement),
         }
-        k
+    }
+
+    /// Kinematic signals at suspension `w` of the state `s` (the per-wheel values of
+    /// [`Self::kinematics`]; the equations of motion take them one wheel at a time, so that
+    /// they stay in registers).
+    #[inline(always)]
+    pub fn wheel_kinematics<T: Real>(&self, s: &[T; S], w: usize) -> WheelKinematics<T> {
+        let (heave, heave_velocity) = (s[0], s[1]);
+        let (mut mount, mut mount_velocity) = if Self::HAS_PITCH {
+            // Mount displacement and velocity x1 -/+ d*theta (eqs 4.10-4.11).
+            (
+                heave + s[2] * self.pitch_lever[w],
+                heave_velocity + s[3] * self.pitch_lever[w],
+            )
+        } else {
+            (heave, heave_velocity)
+        };
+        if Self::HAS_ROLL {
+            // ... +/- (t/2) phi (full_car.rs).
+            mount += s[4] * self.roll_lever[w];
+            mount_velocity += s[5] * self.roll_lever[w];
+        }
+        let x2 = s[Self::WHEEL_OFFSET + 2 * w];
+        let v2 = s[Self::WHEEL_OFFSET + 2 * w + 1];
+        WheelKinematics {
+            body_velocity: mount_velocity,
+            stroke: mount - x2,                   // D_rel, eqs 4.32-4.33
+            stroke_velocity: mount_velocity - v2, // V_rel, eqs 4.12-4.13
+            wheel_velocity: v2,
+            wheel_displacement: x2,
+        }
     }
 
     /// Evaluate the equations of motion at state `s` with damping coefficients `c` (N*s/m) and
@@ -349,7 +370,6 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         road: &[T; W],
         mut record: Option<&mut Outputs<T, W>>,
     ) -> [T; S] {
-        let kin = self.kinematics(s);
         let zero = T::splat(0.0);
         let limit = self.options.travel_limit;
         let bump_stop_stiffness = self.options.bump_stop_stiffness;
@@ -359,9 +379,10 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         let mut roll_moment = zero;
         let mut wheel_acc = [zero; W];
         for w in 0..W {
-            let stroke = kin.stroke[w];
+            let kin = self.wheel_kinematics(s, w);
+            let stroke = kin.stroke;
             // F_d = c_d * V_rel (eqs 2.6, 2.21, 2.22).
-            let damper = c[w] * kin.stroke_velocity[w];
+            let damper = c[w] * kin.stroke_velocity;
             // Bump stop: a stiff spring acting on the stroke beyond +/- travel_limit.
             let bump_stop = if has_bump_stop {
                 ((stroke - limit).max(zero) + (stroke + limit).min(zero)) * bump_stop_stiffness
@@ -373,15 +394,20 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             let mut force = stroke * self.spring_stiffness[w] + damper + bump_stop;
             if Self::HAS_ROLL && self.has_anti_roll {
                 // Anti-roll bar: its torsion, k_arb times the difference of the axle's strokes.
-                force +=
-                    (stroke - kin.stroke[self.anti_roll_partner[w]]) * self.anti_roll_stiffness[w];
+                let partner = self.wheel_kinematics(s, self.anti_roll_partner[w]).stroke;
+                force += (stroke - partner) * self.anti_roll_stiffness[w];
             }
             // Tyre: k_t*(x_in - x2) (eqs 2.5, 2.19, 2.20), floored at -static load with lift-off.
-            let tire = ((road[w] - kin.wheel_displacement[w]) * self.tire_stiffness[w])
+            let tire = ((road[w] - kin.wheel_displacement) * self.tire_stiffness[w])
                 .max(T::splat(self.tire_force_floor[w]));
             // M_u x2_ddot = suspension force + tyre force (eqs 2.5, 2.19, 2.20).
             wheel_acc[w] = (force + tire) * self.inv_unsprung_mass[w];
             if let Some(out) = record.as_deref_mut() {
+                out.kinematics.body_velocity[w] = kin.body_velocity;
+                out.kinematics.stroke_velocity[w] = kin.stroke_velocity;
+                out.kinematics.stroke[w] = kin.stroke;
+                out.kinematics.wheel_velocity[w] = kin.wheel_velocity;
+                out.kinematics.wheel_displacement[w] = kin.wheel_displacement;
                 out.damper_force[w] = damper;
                 out.tire_force[w] = tire;
                 out.bump_stop_force[w] = bump_stop;
@@ -419,7 +445,6 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
                     out.body_acc[w] += roll_acc * self.roll_lever[w];
                 }
             }
-            out.kinematics = kin;
             out.heave_acc = heave_acc;
             out.pitch_acc = pitch_acc;
             out.roll_acc = roll_acc;
