@@ -634,13 +634,13 @@ pub fn road_spec(kw: &mut Kwargs, layout: TrackLayout) -> Result<RoadSpec> {
         }
     };
     for other in ["iso8608", "bump"] {
-        if other != road {
-            if let Some(name) = keywords_of(other).into_iter().find(|k| kw.has(k)) {
-                return Err(Error::invalid(
-                    name,
-                    format!("applies to road=\"{other}\" only, but road=\"{road}\""),
-                ));
-            }
+        if other != road
+            && let Some(name) = keywords_of(other).into_iter().find(|k| kw.has(k))
+        {
+            return Err(Error::invalid(
+                name,
+                format!("applies to road=\"{other}\" only, but road=\"{road}\""),
+            ));
         }
     }
     match road.as_str() {

@@ -353,7 +353,7 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
                 "this policy keeps no state between calls; pass state=None",
             ));
         };
-        if values.len() % S != 0 || values.iter().any(|v| !v.is_finite()) {
+        if !values.len().is_multiple_of(S) || values.iter().any(|v| !v.is_finite()) {
             return Err(Error::invalid(
                 "state",
                 format!("must be finite estimates, rows of {S} entries"),
@@ -456,7 +456,7 @@ impl ObservationPolicy {
         out: &mut [f32],
     ) -> Result<()> {
         let dim = self.obs_dim();
-        if obs.len() % dim != 0 || out.len() != obs.len() / dim * self.n_dampers() {
+        if !obs.len().is_multiple_of(dim) || out.len() != obs.len() / dim * self.n_dampers() {
             return Err(Error::invalid(
                 "observation",
                 format!("rows must have {dim} entries"),
@@ -473,17 +473,17 @@ impl ObservationPolicy {
                 ),
             ));
         }
-        if let Some(flags) = episode_start {
-            if flags.len() != obs.len() / dim {
-                return Err(Error::invalid(
-                    "episode_start",
-                    format!(
-                        "must have one flag per observation row ({}), got {}",
-                        obs.len() / dim,
-                        flags.len()
-                    ),
-                ));
-            }
+        if let Some(flags) = episode_start
+            && flags.len() != obs.len() / dim
+        {
+            return Err(Error::invalid(
+                "episode_start",
+                format!(
+                    "must have one flag per observation row ({}), got {}",
+                    obs.len() / dim,
+                    flags.len()
+                ),
+            ));
         }
         self.inner.act(obs, episode_start, out);
         Ok(())

@@ -249,13 +249,13 @@ impl<const W: usize, const S: usize> EnvEngine for Engine<W, S> {
     }
 
     fn set_trace(&mut self, index: Option<usize>) -> Result<()> {
-        if let Some(i) = index {
-            if i >= self.n_envs {
-                return Err(Error::invalid(
-                    "index",
-                    format!("must be < num_envs ({}), got {i}", self.n_envs),
-                ));
-            }
+        if let Some(i) = index
+            && i >= self.n_envs
+        {
+            return Err(Error::invalid(
+                "index",
+                format!("must be < num_envs ({}), got {i}", self.n_envs),
+            ));
         }
         for chunk in &mut self.chunks {
             chunk.trace = None;
@@ -297,21 +297,21 @@ impl<const W: usize, const S: usize> EnvEngine for Engine<W, S> {
 
     fn reset(&mut self, seeds: Seeds<'_>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
         let n = self.n_envs;
-        if let Seeds::PerEnv(s) = seeds {
-            if s.len() != n {
-                return Err(Error::invalid(
-                    "seed",
-                    format!("needs one seed per sub-environment ({n}), got {}", s.len()),
-                ));
-            }
+        if let Seeds::PerEnv(s) = seeds
+            && s.len() != n
+        {
+            return Err(Error::invalid(
+                "seed",
+                format!("needs one seed per sub-environment ({n}), got {}", s.len()),
+            ));
         }
-        if let Some(m) = mask {
-            if m.len() != n {
-                return Err(Error::invalid(
-                    "reset_mask",
-                    format!("must have {n} entries, got {}", m.len()),
-                ));
-            }
+        if let Some(m) = mask
+            && m.len() != n
+        {
+            return Err(Error::invalid(
+                "reset_mask",
+                format!("must have {n} entries, got {}", m.len()),
+            ));
         }
         if obs.len() != n * self.shared.obs_dim {
             return Err(Error::invalid("obs", "buffer has the wrong size"));

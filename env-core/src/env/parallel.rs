@@ -128,7 +128,7 @@ impl SpinPool {
         let mut spins = 0u32;
         while self.inner.pending.load(Ordering::Acquire) != 0 {
             spins = spins.wrapping_add(1);
-            if spins % 1024 == 0 {
+            if spins.is_multiple_of(1024) {
                 std::thread::yield_now();
             } else {
                 std::hint::spin_loop();
@@ -154,7 +154,7 @@ fn worker(inner: &Inner, index: usize) {
         let mut observed = inner.epoch.load(Ordering::Acquire);
         while observed == seen && !inner.shutdown.load(Ordering::Acquire) {
             spins = spins.wrapping_add(1);
-            if spins % 256 != 0 {
+            if !spins.is_multiple_of(256) {
                 std::hint::spin_loop();
             } else if start.elapsed() < SPIN_TIME {
                 // Let other threads run if the machine is oversubscribed.

@@ -229,10 +229,10 @@ impl VehicleParams {
     fn slot(&mut self, name: &str) -> Option<&mut f64> {
         let shape = self.model.shape();
         for (axle, suffix) in shape.axle_suffixes.iter().enumerate() {
-            if let Some(field) = name.strip_suffix(suffix) {
-                if AXLE_FIELDS.contains(&field) {
-                    return self.axles[axle].field_mut(field);
-                }
+            if let Some(field) = name.strip_suffix(suffix)
+                && AXLE_FIELDS.contains(&field)
+            {
+                return self.axles[axle].field_mut(field);
             }
         }
         if !shape.body_parameters.contains(&name) {
