@@ -4,6 +4,7 @@ goals are checked by running the script, never by a timed test."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from suspension_gym import bench
@@ -45,3 +46,38 @@ def test_render_frame_ms_measures_a_frame():
     pytest.importorskip("pygame")
     ms = bench.render_frame_ms(bench.ENV_IDS["quarter"], frames=5)
     assert ms is not None and ms > 0
+
+
+@pytest.mark.parametrize("ratio, met", [(3.5, True), (1.7, False)])
+def test_the_numba_competitor_is_a_column_and_a_target(ratio, met):
+    results = fake_results("half", 6e6)
+    results["numba"] = {(n, 2): results["vector"][(n, 2)] / ratio for n in (1024, 4096)}
+    results["numba_info"] = "numba 0.0, threading layer test"
+    text = bench.report(results)
+    assert "| numba loop | native / numba |" in text
+    assert f"| 1024 | 2 | 6.000 M | 6.667 M | 0.90 | - | - | {6e6 / ratio / 1e6:.3f} M | {ratio:.2f}x |" in text
+    assert "| 1024 | 1 | 3.000 M | 3.333 M | 0.90 | - | - | - | - |" in text
+    for n in (1024, 4096):
+        assert f"| native vector env / numba loop N={n}, 2 threads >= 3x | {ratio:.2f} | {'yes' if met else 'NO'} |" in text
+    assert results["targets_met"] is met
+
+
+def test_without_numba_the_report_says_how_to_install_it():
+    results = fake_results("half", 6e6)
+    results["numba"] = {}
+    results["numba_note"] = bench.NUMBA_MISSING
+    text = bench.report(results)
+    assert "numba loop |" not in text and "pip install 'suspension-gym[bench]'" in text
+    assert results["targets_met"] is True
+
+
+def test_numba_loop_rate_measures_a_quick_run():
+    numba = pytest.importorskip("numba")
+    from suspension_gym.numba_loop import LOOPS
+
+    threads = min(bench.NUMBA_THREADS, numba.config.NUMBA_NUM_THREADS)
+    for model, loop_class in LOOPS.items():
+        loop = loop_class(bench.NUMBA_MIN_SIZE, seed=0, max_episode_steps=20)
+        rate = bench.numba_loop_rate(loop, threads, seconds=0.01)
+        assert rate > 0, model
+        assert np.isfinite(loop.obs).all() and np.isfinite(loop.reward).all()
