@@ -81,3 +81,77 @@ def test_numba_loop_rate_measures_a_quick_run():
         rate = bench.numba_loop_rate(loop, threads, seconds=0.01)
         assert rate > 0, model
         assert np.isfinite(loop.obs).all() and np.isfinite(loop.reward).all()
+
+
+def test_the_report_gives_the_compute_bound_and_the_profile():
+    results = fake_results("half", 6e6)
+    results["ops"] = {"substeps": 10, "phases": [("a", 300.0, 100.0), ("b", 100.0, 0.0)], "ops": 400.0, "fusable": 100.0}
+    results["vector_unit"], results["clock_hz"] = ("AVX-512", 8), 2e9
+    results["profile"] = {"kernel": 80.0, "kernel_symbol": "step_avx512", "phases": {"x": 50.0, "y": 30.0}}
+    text = bench.report(results)
+    # 2e9 cycles/s * 2 instructions * 8 lanes / (400 operations * 10 substeps) = 8 M; with FMA 300 operations.
+    assert "bounds the engine at **8.000 M** env-steps/s without FMA and 10.667 M with it" in text
+    assert "| **total** | **400.0** | **100.0** |" in text
+    assert "- Rust engine alone, N = 1024, 1 thread: 3.333 M, 42% of the bound without FMA." in text
+    assert "| x | 50.0 % |" in text and text.index("| x |") < text.index("| y |")
+
+
+def test_samples_are_attributed_to_the_phases_by_their_inline_chains():
+    annotate = """
+    10.00 :   10a0:  vaddpd %zmm1,%zmm2,%zmm3
+     5.50 :   10a6:  vgatherqpd (%r15,%zmm5,8),%zmm6{%k1}
+     0.00 :   10b0:  nop
+     2.50 :   10c0:  inc %rax
+"""
+    addr2line = "\n".join(
+        [
+            "0x00000000000010a0",
+            "evaluate<2, 8, Lanes<8>>",
+            "/work/env-core/src/vehicle/dynamics.rs:380",
+            "derivative<2, 8, Lanes<8>>",
+            "/work/env-core/src/vehicle/dynamics.rs:339",
+            "rk4_advance",
+            "/work/env-core/src/integrate.rs:51",
+            "0x00000000000010a6",
+            "interpolate_gathered<2>",
+            "/work/env-core/src/env/road_sampling.rs:192",
+            "0x00000000000010b0",
+            "step_with_road<2, 8>",
+            "/work/env-core/src/env/chunk.rs:300",
+            "0x00000000000010c0",
+            "step_with_road<2, 8>",
+            "/work/env-core/src/env/chunk.rs:380",
+        ]
+    )
+    phases = bench.attribute_samples(annotate, addr2line)
+    road = "road sampling (windows, prefetch, interpolation)"
+    assert phases == {"equations of motion": 10.0, road: 5.5, bench.PROFILE_REST: 2.5}
+
+
+def test_the_operation_counts_come_from_the_engine_for_every_model():
+    binary = bench.throughput_binary()
+    for model, derivative in (("quarter", 13.0), ("half", 38.0)):
+        counts = bench.operation_counts(binary, model)
+        assert counts["substeps"] == 10
+        phases = {name: ops for name, ops, _ in counts["phases"]}
+        assert phases["equations of motion (stages 2-4)"] == 3 * derivative
+        assert counts["ops"] == pytest.approx(sum(phases.values()), abs=0.05)
+    assert bench.operation_counts(binary, "full")["ops"] > 2 * bench.operation_counts(binary, "half")["ops"] * 0.95
+
+
+@pytest.mark.skipif(not bench.profile_available(), reason="perf is not installed or not allowed here")
+def test_the_profile_attributes_most_of_the_kernel():
+    profile = bench.profile_phases(bench.throughput_binary(), "half", n=64, seconds=0.3)
+    assert profile["kernel"] > 50
+    assert sum(profile["phases"].values()) == pytest.approx(profile["kernel"], rel=0.02)
+    assert profile["phases"]["equations of motion"] > 5
+
+
+def test_the_cli_writes_the_report_with_the_compute_bound(tmp_path):
+    out = tmp_path / "throughput.md"
+    arguments = ["--model", "quarter", "--sizes", "16", "--repeats", "1", "--seconds", "0.05", "--no-numba"]
+    code = bench.main([*arguments, "--out", str(out)])
+    assert code == 0
+    text = out.read_text()
+    assert "| 16 | 1 |" in text and "| 16 | 2 |" in text
+    assert "## Compute bound" in text and "env-steps/s without FMA" in text

@@ -30,6 +30,7 @@ pub use control::{
     Controller, DamperConstants, DamperSignals, LAWS, Law, LawFamily, LawKind, LawNeeds,
     LawParameter, LawSpec, law_spec,
 };
+pub use env::roofline::PhaseCount;
 pub use env::{
     AnyEngine, AutoresetMode, COUNT_INFO, ClairvoyantEpisode, Engine, EngineBuffers, EntryKind,
     EnvConfig, EnvEngine, EnvSettings, ForwardResult, LANES, NON_FINITE_PENALTY, ObservationEntry,

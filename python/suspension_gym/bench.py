@@ -20,13 +20,17 @@ writes it as Markdown. Actions are constant mid-range damping; episodes autorese
 from __future__ import annotations
 
 import argparse
+import collections
 import functools
 import os
 import pathlib
 import platform
+import re
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 
@@ -177,6 +181,150 @@ def rust_rate(binary: pathlib.Path, model: str, n: int, threads: int, seconds: f
     return float(out.rsplit(":", 1)[1].split()[0])
 
 
+#: Vector floating-point units per core the compute bound assumes: two (ports 0 and 5 of Intel
+#: cores since Skylake-SP for 512-bit vectors, and of AVX2 cores for 256-bit ones).
+VECTOR_FP_PORTS = 2
+
+
+def operation_counts(binary: pathlib.Path, model: str) -> dict:
+    """Floating-point operations per sub-environment and physics substep, phase by phase
+    (``throughput --ops``, counted on the engine's own code: ``env-core/src/env/roofline.rs``):
+    ``{"substeps": n, "phases": [(phase, ops, fusable), ...], "ops": total, "fusable": total}``."""
+    out = subprocess.run([str(binary), "--ops", model], capture_output=True, text=True, check=True).stdout.splitlines()
+    substeps = int(out[0].split()[1])
+    rows = [line.split(None, 2) for line in out[1:]]
+    phases = [(name, float(ops), float(fusable)) for ops, fusable, name in rows if name != "total"]
+    (total_ops, total_fusable) = next((float(o), float(f)) for o, f, name in rows if name == "total")
+    return {"substeps": substeps, "phases": phases, "ops": total_ops, "fusable": total_fusable}
+
+
+def vector_unit() -> tuple[str, int]:
+    """The widest vector unit the engine uses here and its f64 lanes (the kernel's dispatch:
+    AVX-512 with F and VL, else AVX2, else the 128-bit baseline)."""
+    flags: set[str] = set()
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+                break
+    except OSError:
+        pass
+    if {"avx512f", "avx512vl"} <= flags:
+        return "AVX-512", 8
+    if "avx2" in flags:
+        return "AVX2", 4
+    return "SSE2", 2
+
+
+def clock_hz() -> float | None:
+    """The processor's clock as the kernel reports it (``cpu MHz`` of /proc/cpuinfo; in a virtual
+    machine the nominal clock, turbo unknown), or None."""
+    try:
+        text = pathlib.Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return None
+    mhz = [float(m) for m in re.findall(r"^cpu MHz\s*:\s*([0-9.]+)", text, re.M)]
+    return max(mhz) * 1e6 if mhz else None
+
+
+def compute_bound(counts: dict, lanes: int, clock: float, fma: bool = False) -> float:
+    """Env-steps per second one core could reach if it did nothing but the counted arithmetic at
+    ``VECTOR_FP_PORTS`` vector instructions of ``lanes`` lanes per cycle (with ``fma``, every
+    fusable add folded into its multiply)."""
+    ops = counts["ops"] - (counts["fusable"] if fma else 0.0)
+    return clock * VECTOR_FP_PORTS * lanes / (ops * counts["substeps"])
+
+
+#: The phases of the kernel's profile: the first pattern found in a sampled instruction's inline
+#: chain (function names and source files, innermost first) names its phase.
+PROFILE_PHASES = (
+    (r"road_sampling\.rs|road/profile\.rs", "road sampling (windows, prefetch, interpolation)"),
+    (r"metrics\.rs", "metrics and the Wk filter"),
+    (r"vehicle/dynamics\.rs", "equations of motion"),
+    (r"vehicle/damper\.rs", "damper (commands, lag)"),
+    (r"write_observation|write_fresh_observations", "observation"),
+    (r"write_info|reset_lane|begin_episode", "episode ends and resets"),
+    (r"integrate\.rs", "RK4 stage states and combination"),
+)
+#: Everything else in the kernel.
+PROFILE_REST = "step loop (actions, reward, flags)"
+
+
+def classify_chain(chain: list[str]) -> str:
+    """The phase of one sampled instruction from its ``addr2line -i -f`` lines."""
+    text = "\n".join(chain)
+    for pattern, phase in PROFILE_PHASES:
+        if re.search(pattern, text):
+            return phase
+    return PROFILE_REST
+
+
+def attribute_samples(annotate: str, addr2line: str) -> dict[str, float]:
+    """Per phase, the percentage of the kernel's samples: ``annotate`` is ``perf annotate
+    --stdio`` of the kernel symbol (lines ``<percent> : <address>: <instruction>``), ``addr2line``
+    the output of ``addr2line -a -i -f`` on those addresses (an ``0x...`` line, then function and
+    file:line lines per address)."""
+    percent = {
+        int(address, 16): float(value) for value, address in re.findall(r"^\s+(\d+\.\d+) :\s+([0-9a-f]+):", annotate, re.M)
+    }
+    chains: dict[int, list[str]] = {}
+    current: list[str] = []
+    for line in addr2line.splitlines():
+        if line.startswith("0x"):
+            current = chains.setdefault(int(line, 16), [])
+        else:
+            current.append(line)
+    phases: dict[str, float] = collections.Counter()
+    for address, value in percent.items():
+        phases[classify_chain(chains.get(address, []))] += value
+    return dict(phases)
+
+
+def profile_available() -> bool:
+    """Whether ``perf`` (Debian's linux-perf) and ``addr2line`` are installed and allowed."""
+    if not (shutil.which("perf") and shutil.which("addr2line")):
+        return False
+    probe = subprocess.run(["perf", "record", "-e", "cpu-clock", "-o", os.devnull, "true"], capture_output=True)
+    return probe.returncode == 0
+
+
+def profile_phases(binary: pathlib.Path, model: str, n: int = 1024, seconds: float = 1.0) -> dict:
+    """Where the engine's time goes: ``perf record`` (cpu-clock samples; the hardware counters are
+    often not exposed in a virtual machine) of the engine alone at N = ``n``, 1 thread, and the
+    kernel's samples attributed to the phases of the control step by their inline chains.
+    Returns ``{"kernel": percent of all samples in the kernel, "phases": {phase: percent of all}}``."""
+    steps = _steps_for(n, seconds, 3_000_000 if model != "full" else 2_000_000)
+    with tempfile.TemporaryDirectory() as tmp:
+        data = str(pathlib.Path(tmp) / "perf.data")
+        subprocess.run(
+            ["perf", "record", "-q", "-e", "cpu-clock", "-F", "5000", "-o", data, str(binary), model, str(n), "1", str(steps)],
+            capture_output=True,
+            check=True,
+        )
+        symbols = subprocess.run(
+            ["perf", "report", "-i", data, "--no-children", "--stdio", "--sort", "sym"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        kernels = re.findall(r"^\s+(\d+\.\d+)%\s+\[\.\]\s+(env_core::env::chunk::Chunk<_,_>::step\w*)", symbols, re.M)
+        if not kernels:
+            raise RuntimeError("the profile has no samples in the chunk kernel")
+        share, symbol = max((float(v), name) for v, name in kernels)
+        annotate = subprocess.run(
+            ["perf", "annotate", "-i", data, "--stdio", "-s", symbol], capture_output=True, text=True, check=True
+        ).stdout
+    addresses = re.findall(r"^\s+\d+\.\d+ :\s+([0-9a-f]+):", annotate, re.M)
+    lines = subprocess.run(
+        ["addr2line", "-a", "-i", "-f", "-e", str(binary), *("0x" + a for a in addresses)],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    phases = attribute_samples(annotate, lines)
+    return {"kernel": share, "kernel_symbol": symbol, "phases": {k: v * share / 100 for k, v in phases.items()}}
+
+
 def run(
     model: str = "half",
     repeats: int = 5,
@@ -186,9 +334,11 @@ def run(
     sync_sizes=(1, 16, 256),
     progress: Callable[[str], None] = print,
     numba: bool | None = None,
+    profile: bool = False,
 ) -> dict:
     """Measure (see the module docstring). ``numba``: measure the numba loop (True: numba
-    required; None: if it is installed; False: not)."""
+    required; None: if it is installed; False: not). ``profile``: also record where the engine's
+    time goes (:func:`profile_phases`; needs perf)."""
     env_id = ENV_IDS[model]
     results: dict = {"model": model, "repeats": repeats, "vector": {}, "rust": {}, "sync": {}, "numba": {}}
     make_loop = None
@@ -211,6 +361,12 @@ def run(
     renders = [render_frame_ms(env_id) for _ in range(repeats)]
     results["render_ms"] = None if renders[0] is None else float(np.median([r for r in renders if r is not None]))
     binary = throughput_binary()
+    results["ops"] = operation_counts(binary, model)
+    results["vector_unit"] = vector_unit()
+    results["clock_hz"] = clock_hz()
+    if profile:
+        progress("profile of the engine alone (perf) ...")
+        results["profile"] = profile_phases(binary, model)
     for n in sizes:
         for t in threads:
             native = functools.partial(vector_env_rate, env_id, n, t, seconds)
@@ -230,7 +386,7 @@ def run(
                 results["vector"][(n, t)] = _median_rate(native, repeats)
             progress(f"Rust engine alone N={n} threads={t} ...")
             results["rust"][(n, t)] = _median_rate(functools.partial(rust_rate, binary, model, n, t, seconds), repeats)
-    for n in sync_sizes:
+    for n in (n for n in sync_sizes if n in sizes):
         progress(f"SyncVectorEnv N={n} ...")
         results["sync"][n] = _median_rate(
             functools.partial(vector_env_rate, env_id, n, 1, seconds, mode="sync"), max(1, repeats // 2)
@@ -284,6 +440,7 @@ def report(results: dict) -> str:
     if 1 in threads and 2 in threads:
         for n in sizes:
             lines.append(f"- N = {n}: {vector[(n, 2)] / vector[(n, 1)]:.2f}x / {rust[(n, 2)] / rust[(n, 1)]:.2f}x")
+    lines += roofline_section(results)
     checks = []
     target = VECTOR_TARGETS.get(results["model"], TARGETS["vector_2_threads"])
     for n in (1024, 4096):
@@ -312,6 +469,62 @@ def report(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def roofline_section(results: dict) -> list[str]:
+    """The report's compute bound: the counted operations, the bound they set at this machine's
+    vector width without and with FMA, the measured figure against it, and (when profiled) where
+    the time goes."""
+    counts = results.get("ops")
+    if not counts:
+        return []
+    unit, lanes = results.get("vector_unit") or vector_unit()
+    clock = results.get("clock_hz")
+    lines = [
+        "",
+        "## Compute bound",
+        "",
+        f"Floating-point operations per sub-environment and physics substep, counted on the engine's own code "
+        f"(`throughput --ops {results['model']}`; `env-core/src/env/roofline.rs`); {counts['substeps']} substeps per "
+        "env-step. *Fusable*: adds taking a product, which a fused multiply-add would fold (the engine forms none, so "
+        "that every vector unit and the scalar code agree bit for bit).",
+        "",
+        "| phase | operations | fusable |",
+        "|---|---:|---:|",
+    ]
+    lines += [f"| {name} | {ops:.1f} | {fusable:.1f} |" for name, ops, fusable in counts["phases"]]
+    lines.append(f"| **total** | **{counts['ops']:.1f}** | **{counts['fusable']:.1f}** |")
+    if clock:
+        bound = compute_bound(counts, lanes, clock)
+        bound_fma = compute_bound(counts, lanes, clock, fma=True)
+        lines += [
+            "",
+            f"At {clock / 1e9:.2f} GHz (the clock /proc/cpuinfo reports), {unit} ({lanes} f64 lanes) and {VECTOR_FP_PORTS} "
+            f"vector instructions per cycle, one core's arithmetic alone bounds the engine at **{_fmt(bound)}** env-steps/s "
+            f"without FMA and {_fmt(bound_fma)} with it ({_fmt(2 * bound)} / {_fmt(2 * bound_fma)} on 2 cores).",
+        ]
+        rust = results.get("rust", {})
+        for t in (1, 2):
+            if (1024, t) in rust:
+                measured = rust[(1024, t)]
+                lines.append(
+                    f"- Rust engine alone, N = 1024, {t} thread{'s' if t > 1 else ''}: {_fmt(measured)}, "
+                    f"{measured / (t * bound):.0%} of the bound without FMA."
+                )
+    profile = results.get("profile")
+    if profile:
+        lines += [
+            "",
+            f"Where the time goes (perf cpu-clock samples of the engine alone, N = 1024, 1 thread): the chunk kernel "
+            f"(`{profile['kernel_symbol']}`) takes {profile['kernel']:.1f} % of the samples (the rest: road synthesis at "
+            "the resets, the thread pool, the harness), by phase of the control step:",
+            "",
+            "| phase | share of all samples |",
+            "|---|---:|",
+        ]
+        for name, share in sorted(profile["phases"].items(), key=lambda kv: -kv[1]):
+            lines.append(f"| {name} | {share:.1f} % |")
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m suspension_gym.bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -320,18 +533,34 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=5, help="repetitions per measurement (median reported)")
     parser.add_argument("--seconds", type=float, default=0.5, help="approximate length of one repetition")
     parser.add_argument("--quick", action="store_true", help="3 repetitions of 0.2 s, N up to 1024")
+    parser.add_argument(
+        "--sizes", type=lambda text: tuple(int(n) for n in text.split(",")), help="comma-separated N to measure (default: all)"
+    )
     parser.add_argument("--out", help="also write the Markdown report to this file")
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--numba", dest="numba", action="store_true", default=None, help="require the numba competitor")
     which.add_argument("--no-numba", dest="numba", action="store_false", help="skip the numba competitor")
+    parser.add_argument(
+        "--profile", action="store_true", help="also record where the engine's time goes (perf record; Debian's linux-perf)"
+    )
     args = parser.parse_args(argv)
+    if args.profile and not profile_available():
+        parser.error("--profile needs perf and addr2line, allowed to record (apt install linux-perf binutils)")
     sizes: tuple[int, ...]
     repeats, seconds, sizes = args.repeats, args.seconds, SIZES
     if args.quick:
         repeats, seconds, sizes = 3, 0.2, (1, 16, 256, 1024)
+    if args.sizes:
+        sizes = args.sizes
     try:
         results = run(
-            args.model, repeats, seconds, sizes, progress=lambda m: print(m, file=sys.stderr, flush=True), numba=args.numba
+            args.model,
+            repeats,
+            seconds,
+            sizes,
+            progress=lambda m: print(m, file=sys.stderr, flush=True),
+            numba=args.numba,
+            profile=args.profile,
         )
     except RuntimeError as error:
         if str(error) != NUMBA_MISSING:

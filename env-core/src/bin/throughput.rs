@@ -5,6 +5,11 @@
 //! `cargo run --release -p env-core --bin throughput -- [model] [num_envs] [threads] [steps]`
 //! prints one line `<model> car, N = <n>, <threads> threads: <rate> env-steps/s`;
 //! `python -m suspension_gym.bench` runs it for its "Rust engine alone" column.
+//!
+//! `throughput --ops [model]` prints instead the floating-point operations per sub-environment
+//! and physics substep: a first line `substeps <n>` (physics substeps per control step), then
+//! one line per phase `<ops> <fusable> <phase>` and a last line `<ops> <fusable> total` (see
+//! `env_core::env::roofline`), for the report's compute bound.
 
 use env_core::{
     AutoresetMode, EngineBuffers, EnvConfig, EnvKind, ModelKind, Result, Seeds, new_engine,
@@ -46,7 +51,9 @@ fn engine_throughput(
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
+    let mut args: Vec<String> = std::env::args().collect();
+    let ops = args.iter().any(|a| a == "--ops");
+    args.retain(|a| a != "--ops");
     let model = ModelKind::parse(args.get(1).map(String::as_str).unwrap_or("half")).expect("model");
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1024);
     let threads: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(2);
@@ -54,6 +61,17 @@ fn main() {
     let config = EnvConfig::from_keywords(model, EnvKind::Vector, vec![], AutoresetMode::NextStep)
         .expect("config")
         .config;
+    if ops {
+        println!("substeps {}", config.substeps);
+        let engine = new_engine(config, 1, 1, 0).expect("engine");
+        let counts = engine.operation_counts();
+        for c in &counts {
+            println!("{:.2} {:.2} {}", c.ops, c.fusable, c.phase);
+        }
+        let total = |f: fn(&env_core::PhaseCount) -> f64| counts.iter().map(f).sum::<f64>();
+        println!("{:.2} {:.2} total", total(|c| c.ops), total(|c| c.fusable));
+        return;
+    }
     let rate = engine_throughput(&config, n, threads, steps).expect("run");
     println!(
         "{} car, N = {n}, {threads} threads: {rate:.0} env-steps/s",

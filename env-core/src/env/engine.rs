@@ -201,6 +201,9 @@ pub trait EnvEngine: Send + Sync + std::fmt::Debug {
     /// Restore [`EnvEngine::save_state`] output of an engine with the same configuration and
     /// size. On error nothing changes.
     fn load_state(&mut self, bytes: &[u8]) -> Result<()>;
+    /// Floating-point operations per sub-environment and physics substep, phase by phase (the
+    /// compute bound of the throughput report; see [`super::roofline`]).
+    fn operation_counts(&self) -> Vec<super::roofline::PhaseCount>;
 }
 
 /// An engine of any model.
@@ -240,6 +243,9 @@ pub fn new_engine(
 impl<const W: usize, const S: usize> EnvEngine for Engine<W, S> {
     fn n_envs(&self) -> usize {
         self.n_envs
+    }
+    fn operation_counts(&self) -> Vec<super::roofline::PhaseCount> {
+        self.shared.operation_counts()
     }
     fn config(&self) -> &EnvConfig {
         &self.shared.config

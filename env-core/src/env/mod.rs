@@ -26,6 +26,7 @@ pub mod engine;
 pub mod layout;
 pub mod parallel;
 mod road_sampling;
+pub mod roofline;
 mod slot;
 mod snapshot;
 pub mod spec;
