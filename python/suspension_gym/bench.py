@@ -274,7 +274,7 @@ def attribute_samples(annotate: str, addr2line: str) -> dict[str, float]:
             current = chains.setdefault(int(line, 16), [])
         else:
             current.append(line)
-    phases: dict[str, float] = collections.Counter()
+    phases: collections.Counter[str] = collections.Counter()
     for address, value in percent.items():
         phases[classify_chain(chains.get(address, []))] += value
     return dict(phases)
