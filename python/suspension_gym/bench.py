@@ -20,7 +20,6 @@ writes it as Markdown. Actions are constant mid-range damping; episodes autorese
 from __future__ import annotations
 
 import argparse
-import collections
 import functools
 import os
 import pathlib
@@ -274,10 +273,11 @@ def attribute_samples(annotate: str, addr2line: str) -> dict[str, float]:
             current = chains.setdefault(int(line, 16), [])
         else:
             current.append(line)
-    phases: collections.Counter[str] = collections.Counter()
+    phases: dict[str, float] = {}
     for address, value in percent.items():
-        phases[classify_chain(chains.get(address, []))] += value
-    return dict(phases)
+        phase = classify_chain(chains.get(address, []))
+        phases[phase] = phases.get(phase, 0.0) + value
+    return phases
 
 
 def profile_available() -> bool:
