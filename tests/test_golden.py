@@ -58,6 +58,15 @@ CONFIGURATIONS = {
         {"num_threads": 1, "max_episode_steps": 77, "road_class": "B", "speed_kmh": 30},
     ),
     "full default": ("suspension_gym/SemiActiveFullCar-v0", {}),
+    "half sensor noise and delay, same_step": (
+        "suspension_gym/SemiActiveHalfCar-v0",
+        {
+            "observation_noise": {"body_acc": 0.4, "stroke_velocity": 0.02, "stroke_rear": 1e-3},
+            "observation_delay": 3,
+            "autoreset_mode": AutoresetMode.SAME_STEP,
+            "episode_duration": 2.0,
+        },
+    ),
     "full anti-roll bars, lag, bump stops, random classes and speeds, full obs, 2 threads": (
         "suspension_gym/SemiActiveFullCar-v0",
         {

@@ -259,6 +259,19 @@ pub const INTERFACE_KEYWORDS: &[Keyword] = &[
         "\"sensors\"",
         "\"sensors\" or \"full\" (the sensors, the state and the tyre deflections)",
     ),
+    keyword(
+        "observation_noise",
+        "{}",
+        "dict of Gaussian measurement-noise standard deviations (the entry's unit) per signal \
+         (body_velocity, stroke_velocity, stroke, wheel_velocity, body_acc, state, \
+         tire_deflection: every corner) or per entry of observation_names; seeded per episode",
+    ),
+    keyword(
+        "observation_delay",
+        "0",
+        "control steps between a measurement and the observation that shows it (the damping \
+         entries are never delayed)",
+    ),
 ];
 /// Keywords the Python layer handles (listed here so that errors name every keyword).
 pub const PYTHON_ENV_KEYWORDS: &[Keyword] = &[

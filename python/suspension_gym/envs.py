@@ -317,6 +317,9 @@ damper, front first; with `normalize_actions=True`, `Box(-1, 1)` mapped linearly
 `Box(low, high, ({sensors},), float32)` with `observation_mode="sensors"` (the default, entries
 0-{sensors - 1}); `observation_mode="full"` appends the physical state and the tyre deflections
 ({len(full.names)} entries).
+`observation_noise` adds zero-mean Gaussian measurement noise (a standard deviation per signal
+or entry, seeded per episode) and `observation_delay` shows each measurement that many control
+steps late (the damping entries, the damper's own state, are exact and current).
 
 {_table(("Num", "Observation", "Unit", "Min", "Max", "Meaning"), observation_rows)}
 

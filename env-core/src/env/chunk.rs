@@ -122,7 +122,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
     /// Write the observations of the lanes flagged in `lanes` (just reset), evaluating the
     /// chunk's state where the sub-environments now are. `obs` holds the chunk's rows.
     pub(super) fn write_fresh_observations(
-        &self,
+        &mut self,
         shared: &Shared<W, S>,
         lanes: &[bool; LANES],
         obs: &mut [f32],
@@ -144,13 +144,9 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let obs_dim = shared.obs_dim;
         for lane in 0..self.slots.len() {
             if lanes[lane] {
-                self.write_observation(
-                    shared,
-                    lane,
-                    &out,
-                    &road,
-                    &mut obs[lane * obs_dim..(lane + 1) * obs_dim],
-                );
+                let row = &mut obs[lane * obs_dim..(lane + 1) * obs_dim];
+                self.write_observation(shared, lane, &out, &road, row);
+                self.slots[lane].sensors.measure(&shared.sensing, row, true);
             }
         }
     }
@@ -401,6 +397,9 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             let done = terminated[lane] || truncated[lane];
             let row = &mut obs[lane * obs_dim..(lane + 1) * obs_dim];
             self.write_observation(shared, lane, end, road_at(2 * substeps), row);
+            self.slots[lane]
+                .sensors
+                .measure(&shared.sensing, row, false);
             if done {
                 self.write_info(shared, lane, &mut info[lane * n_info..(lane + 1) * n_info]);
                 info_mask[lane] = true;

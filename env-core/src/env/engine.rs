@@ -42,6 +42,7 @@ pub(super) struct Shared<const W: usize, const S: usize> {
     pub(super) n_info: usize,
     pub(super) weights: [f64; 5],
     pub(super) inv_travel_sq: f64,
+    pub(super) sensing: super::sensors::Sensing,
 }
 
 /// The engine of one model (W wheels, state length S).
@@ -101,7 +102,9 @@ impl<const W: usize, const S: usize> Engine<W, S> {
             wk: WkFilter::new(physics_dt),
         };
         let travel = config.options.travel_limit;
+        let sensing = super::sensors::Sensing::new(&config.sensors, &config.observation_layout())?;
         let shared = Shared {
+            sensing,
             wheelbase: config.params.wheelbase(),
             wheels: WheelTracks::of(&config.params),
             physics_dt,

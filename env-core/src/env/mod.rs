@@ -16,7 +16,7 @@
 //! The files: [`spec`] (what defines an environment, from its keywords), [`layout`] (the
 //! observation's entries), [`engine`] (the API and the one dispatch to a model), [`chunk`] (the
 //! SIMD kernel), [`road_sampling`], [`slot`] (per-sub-environment state), [`buffers`],
-//! [`snapshot`] (pickling), [`parallel`] (the fork-join pool), [`adjoint`] (the clairvoyant
+//! [`sensors`] (measurement noise and delay), [`snapshot`] (pickling), [`parallel`] (the fork-join pool), [`adjoint`] (the clairvoyant
 //! episode: the return of a whole action sequence and its gradient by the discrete adjoint).
 
 pub mod adjoint;
@@ -27,6 +27,7 @@ pub mod layout;
 pub mod parallel;
 mod road_sampling;
 pub mod roofline;
+pub mod sensors;
 mod slot;
 mod snapshot;
 pub mod spec;

@@ -14,6 +14,8 @@ pub(super) struct Slot {
     /// The generator as it was before the current episode's reset draws (pickling replays them).
     pub(super) episode_rng: EnvRng,
     pub(super) road: RoadProfile,
+    /// The sensors' noise generator and measurement history.
+    pub(super) sensors: super::sensors::SensorState,
     pub(super) speed: f64,
     pub(super) gd_n0: f64,
     pub(super) front_start: f64,
@@ -33,6 +35,7 @@ impl Slot {
             episode_rng: rng.clone(),
             rng,
             road: RoadProfile::Flat,
+            sensors: Default::default(),
             speed,
             gd_n0,
             front_start: 0.0,
@@ -81,6 +84,7 @@ impl Slot {
         let slot = self;
         let config = &shared.config;
         let road_key = next_u64(&mut slot.rng);
+        slot.sensors.begin_episode(road_key);
         let (lo, hi) = config.speed_range;
         slot.speed = uniform_range(&mut slot.rng, lo, hi);
         let choices: &[f64] = match &config.road {

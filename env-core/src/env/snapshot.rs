@@ -41,6 +41,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     w.f64(chunk.coefficient[k].lane(lane));
                 }
                 w.f64s(&chunk.accumulator.lane_values(lane));
+                slot.sensors.save(&self.shared.sensing, &mut w);
             }
         }
         w.bytes
@@ -105,6 +106,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                 if !chunk.accumulator.set_lane_values(lane, &r.f64s()?) {
                     return Err(Error::invalid("state", "saved metrics have the wrong size"));
                 }
+                chunk.slots[lane].sensors.load(&shared.sensing, &mut r)?;
             }
         }
         r.finish()?;

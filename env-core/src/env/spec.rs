@@ -183,6 +183,8 @@ pub struct EnvConfig {
     pub normalize_actions: bool,
     /// Autoreset behaviour.
     pub autoreset: AutoresetMode,
+    /// Measurement noise and delay of the observation (ideal by default).
+    pub sensors: super::sensors::SensorOptions,
 }
 
 /// The per-episode values that are counts (reported as integers).
@@ -277,6 +279,7 @@ impl EnvConfig {
                 crate::error::require_positive("road_class_choices", *g)?;
             }
         }
+        self.sensors.noise_per_entry(&self.observation_layout())?;
         Ok(())
     }
 
@@ -353,6 +356,19 @@ impl EnvConfig {
         let reward_weights = reward_weights(&mut kw, model)?;
         let observation_mode = ObservationMode::parse(&kw.str_or("observation_mode", "sensors")?)?;
         let normalize_actions = kw.bool_or("normalize_actions", false)?;
+        let sensors = super::sensors::SensorOptions {
+            noise: kw.map("observation_noise")?,
+            delay: match kw.i64("observation_delay")? {
+                None => 0,
+                Some(d) if d >= 0 => d as usize,
+                Some(d) => {
+                    return Err(Error::invalid(
+                        "observation_delay",
+                        format!("must be a whole number of control steps >= 0, got {d}"),
+                    ));
+                }
+            },
+        };
         let autoreset = match kw.str("autoreset_mode")? {
             Some(mode) => AutoresetMode::parse(&mode)?,
             None => autoreset,
@@ -382,6 +398,7 @@ impl EnvConfig {
             observation_mode,
             normalize_actions,
             autoreset,
+            sensors,
         };
         config.validate()?;
         Ok(EnvSettings {
