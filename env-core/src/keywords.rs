@@ -149,6 +149,17 @@ pub const MODEL_KEYWORDS: &[Keyword] = &[
         "0",
         "time constant of the damper's first-order lag (s); 0: ideal",
     ),
+    keyword(
+        "damper_model",
+        "\"linear\"",
+        "\"linear\" (F = c V_rel) or \"asymmetric\" (c in rebound, compression_ratio * c in \
+         compression; the action is the rebound coefficient)",
+    ),
+    keyword(
+        "compression_ratio",
+        "0.5",
+        "damper_model=\"asymmetric\": the compression coefficient over the rebound one",
+    ),
 ];
 /// The road kind.
 pub const ROAD_KIND_KEYWORDS: &[Keyword] = &[keyword(
@@ -516,14 +527,37 @@ pub fn vehicle_params(kw: &mut Kwargs, model: ModelKind) -> Result<VehicleParams
 /// Parse the model options (`tire_liftoff`, `travel_limit`, `bump_stop_stiffness`).
 pub fn model_options(kw: &mut Kwargs, tire_liftoff_default: bool) -> Result<ModelOptions> {
     let defaults = ModelOptions::default();
+    let ratio = kw.f64("compression_ratio")?;
+    let compression_ratio = match (kw.str_or("damper_model", "linear")?.as_str(), ratio) {
+        ("linear", None) => 1.0,
+        ("linear", Some(_)) => {
+            return Err(Error::invalid(
+                "compression_ratio",
+                "applies to damper_model=\"asymmetric\" only",
+            ));
+        }
+        ("asymmetric", ratio) => ratio.unwrap_or(DEFAULT_COMPRESSION_RATIO),
+        (other, _) => {
+            return Err(Error::invalid(
+                "damper_model",
+                format!("must be \"linear\" or \"asymmetric\", got {other:?}"),
+            ));
+        }
+    };
     let options = ModelOptions {
         tire_liftoff: kw.bool_or("tire_liftoff", tire_liftoff_default)?,
         travel_limit: kw.f64_or("travel_limit", defaults.travel_limit)?,
         bump_stop_stiffness: kw.f64_or("bump_stop_stiffness", defaults.bump_stop_stiffness)?,
+        compression_ratio,
     };
     options.validate()?;
     Ok(options)
 }
+
+/// The asymmetric damper's compression-to-rebound ratio by default: passenger-car dampers are
+/// built softer in compression than in rebound, typically by a factor 2 to 3 (Dixon, The
+/// Shock Absorber Handbook, 2nd ed., 2007, ch. 1).
+pub const DEFAULT_COMPRESSION_RATIO: f64 = 0.5;
 
 /// Parse the ISO 8608 PSD keywords: `road_class` or `gd_n0` or `thesis_k` (at most one),
 /// `waviness`, `n_min`, `n_max`, `spectral_weighting`.

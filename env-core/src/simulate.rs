@@ -226,11 +226,13 @@ fn run<const W: usize, const S: usize>(
             body_acceleration: body_acc_sensor[w],
         });
         let road0 = road_at(t);
-        let command = damper.clip(
-            &config
-                .controller
-                .damping(&car, &constants, &signals, &state, &road0),
-        );
+        let wanted = config
+            .controller
+            .damping(&car, &constants, &signals, &state, &road0);
+        // The command that makes the damper act with the coefficient the law wants.
+        let command = damper.clip(&std::array::from_fn(|w| {
+            car.command_for(wanted[w], kin.stroke_velocity[w])
+        }));
         if k == 0 {
             // The damper starts settled on the first command.
             coefficient = command;

@@ -123,6 +123,8 @@ pub struct EnvFacts {
     pub physics_dt: f64,
     /// Suspension travel each side of equilibrium (m).
     pub travel_limit: f64,
+    /// The damper's compression coefficient over its rebound one (1: the linear damper).
+    pub compression_ratio: f64,
     /// The vehicle parameters (SI units).
     pub params: Py<PyDict>,
     /// The reward weights.
@@ -158,6 +160,7 @@ impl EnvFacts {
             control_dt: config.control_dt,
             physics_dt: config.physics_dt(),
             travel_limit: config.options.travel_limit,
+            compression_ratio: config.options.compression_ratio,
             params: params_dict(py, p)?.unbind(),
             reward_weights: weights_dict(py, model, &config.reward_weights)?.unbind(),
         })

@@ -115,6 +115,9 @@ class EnvFacts:
     def travel_limit(self) -> float:
         """Suspension travel each side of equilibrium (m)."""
     @property
+    def compression_ratio(self) -> float:
+        """The damper's compression coefficient over its rebound one (1: the linear damper)."""
+    @property
     def params(self) -> dict[str, float]:
         """The vehicle parameters (SI units)."""
     @property
@@ -217,6 +220,7 @@ class Policy:
         gains: dict[str, float] | None = None,
         control_dt: float = 0.01,
         physics_dt: float = 0.001,
+        compression_ratio: float = 1.0,
     ) -> Policy:
         """The law ``controller`` for a vehicle ``model`` with ``params`` overrides, reading the
         observation entries ``observation_names``; ``lqr_gain`` (n_dampers x state length,
@@ -224,7 +228,8 @@ class Policy:
         row-major) for the LQG, whose filter predicts over ``control_dt`` with RK4 steps of
         ``physics_dt`` (s); ``gains``: law gains per damper (``c_sky``, ``c_gnd``, ``c_on`` with
         the corner's suffix) in place of the vehicle's, the actions staying within its
-        [c_min, c_max]."""
+        [c_min, c_max]; ``compression_ratio``: the env's asymmetric damper (its compression
+        coefficient over the rebound one), whose command the policy inverts in compression."""
     def act(self, observation: Any, episode_start: Any = None) -> _F32:
         """Actions for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``;
         ``episode_start`` (one bool per row, or one) restarts the flagged rows' filters (a

@@ -127,6 +127,7 @@ ENV_FACTS = (
     "observation_mode",
     "reward_weights",
     "travel_limit",
+    "compression_ratio",
     "control_dt",
     "physics_dt",
 )
@@ -549,6 +550,7 @@ class Policy:
             rust_gains,
             float(facts["control_dt"]),
             float(facts["physics_dt"]),
+            float(facts["compression_ratio"]),
         )
 
     @property

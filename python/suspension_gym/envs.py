@@ -126,6 +126,12 @@ class EngineAttributes:
         return self.facts.observation_mode
 
     @property
+    def compression_ratio(self) -> float:
+        """The damper's compression coefficient over its rebound one (1: the linear damper;
+        ``damper_model="asymmetric"``)."""
+        return self.facts.compression_ratio
+
+    @property
     def travel_limit(self) -> float:
         """Suspension travel each side of equilibrium (m)."""
         return self.facts.travel_limit

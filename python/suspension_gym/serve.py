@@ -158,6 +158,7 @@ PROPERTY_ATTRIBUTES = (
     "normalize_actions",
     "observation_mode",
     "travel_limit",
+    "compression_ratio",
     "damping_bounds",
     "observation_names",
     "state_names",

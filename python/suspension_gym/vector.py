@@ -38,6 +38,7 @@ SUB_ENV_ATTRIBUTES = (
     "normalize_actions",
     "observation_mode",
     "travel_limit",
+    "compression_ratio",
     "damping_bounds",
     "observation_layout",
     "observation_names",

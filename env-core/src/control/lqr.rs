@@ -44,6 +44,7 @@ pub fn linear_model_of(params: &VehicleParams, travel_limit: f64) -> Result<Stat
         tire_liftoff: false,
         travel_limit,
         bump_stop_stiffness: 0.0,
+        compression_ratio: 1.0,
     };
     params.model.dispatch(Design(params, options))
 }

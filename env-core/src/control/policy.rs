@@ -40,6 +40,11 @@ pub struct PolicySetup<'a> {
     pub control_dt: f64,
     /// The environment's RK4 step (s): the LQG's filter integrates with it.
     pub physics_dt: f64,
+    /// The environment's damper: its compression coefficient over the rebound one (1 for the
+    /// linear damper). The laws decide the coefficient the damper should act with; with an
+    /// asymmetric damper in compression (the observed stroke velocity < 0) the policy commands
+    /// that coefficient over the ratio, the command the damper turns into it (then clipped).
+    pub compression_ratio: f64,
 }
 
 /// The names of the law gains of a vehicle: per damper (with its corner's suffix, e.g.
@@ -148,7 +153,11 @@ fn find(names: &[String], name: &str) -> Result<usize> {
 impl<const W: usize, const S: usize> Typed<W, S> {
     fn new(law: PolicyLaw, setup: &PolicySetup<'_>) -> Result<Self> {
         let (params, names) = (setup.params, setup.observation_names);
-        let car = Vehicle::<W, S>::new(params, ModelOptions::default())?;
+        let options = ModelOptions {
+            compression_ratio: setup.compression_ratio,
+            ..ModelOptions::default()
+        };
+        let car = Vehicle::<W, S>::new(params, options)?;
         let hardware = DamperConstants::of_vehicle(params);
         let hardware: [DamperConstants; W] = std::array::from_fn(|w| hardware[w]);
         let constants = law_constants(params, setup.gains)?;
@@ -331,7 +340,8 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
                 }
             };
             for w in 0..W {
-                action[w] = self.action(w, c[w]);
+                let stroke_velocity = value(self.signal_index[w][1]);
+                action[w] = self.action(w, self.car.command_for(c[w], stroke_velocity));
             }
         }
     }
@@ -397,6 +407,7 @@ impl ObservationPolicy {
                 gains: &[],
                 control_dt: 0.01,
                 physics_dt: 0.001,
+                compression_ratio: 1.0,
             },
         )
     }
@@ -536,6 +547,7 @@ mod tests {
             gains: &gains,
             control_dt: 0.01,
             physics_dt: 0.001,
+            compression_ratio: 1.0,
         };
         let law = Controller::Law(Law::from_name("skyhook_on_off", &[]).unwrap());
         let mut pi =
@@ -584,6 +596,7 @@ mod tests {
             gains: &[],
             control_dt: 0.01,
             physics_dt: 0.001,
+            compression_ratio: 1.0,
         };
         let make = || ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg.clone()), &setup).unwrap();
         let rows: Vec<Vec<f32>> = (0..3)
@@ -665,6 +678,7 @@ mod tests {
             gains: &[],
             control_dt: 0.01,
             physics_dt: 0.001,
+            compression_ratio: 1.0,
         };
         let e = ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg), &setup).unwrap_err();
         assert!(e.message.contains("\"damping\""), "{e}");

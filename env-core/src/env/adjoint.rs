@@ -199,8 +199,11 @@ pub fn eval_vjp<const W: usize, const S: usize>(
             d += force_bar[w] * bump_stop_stiffness;
         }
         stroke_bar[w] += d;
-        velocity_bar[w] = force_bar[w] * c[w];
-        c_bar[w] += force_bar[w] * kin.stroke_velocity[w];
+        // F_d = c_eff V with c_eff = c, or ratio * c in compression (piecewise linear in c and V).
+        let velocity = kin.stroke_velocity[w];
+        let factor = car.damping_in_effect(1.0, velocity);
+        velocity_bar[w] = force_bar[w] * (c[w] * factor);
+        c_bar[w] += force_bar[w] * velocity * factor;
         if Vehicle::<W, S>::HAS_ROLL && car.has_anti_roll {
             // The bar's torsion k (D_w - D_partner) in F_w.
             let bar = force_bar[w] * car.anti_roll_stiffness[w];
@@ -795,6 +798,10 @@ mod tests {
             (ModelKind::Full, vec![("damper_tau", Value::Float(0.004))]),
             (ModelKind::Full, vec![("params", anti_roll_bars())]),
             (
+                ModelKind::Half,
+                vec![("damper_model", Value::Str("asymmetric".into()))],
+            ),
+            (
                 ModelKind::Full,
                 vec![
                     ("road_class", Value::Str("E".into())),
@@ -824,19 +831,21 @@ mod tests {
     #[test]
     fn the_gradient_matches_central_differences_on_smooth_episodes() {
         // Class A at 40 km/h: no lift-off, no bump stop.
-        for (model, tau) in [
-            (ModelKind::Half, 0.0),
-            (ModelKind::Half, 0.01),
-            (ModelKind::Quarter, 0.0),
-            (ModelKind::Quarter, 0.01),
-            (ModelKind::Full, 0.0),
-            (ModelKind::Full, 0.01),
+        for (model, tau, damper) in [
+            (ModelKind::Half, 0.0, "linear"),
+            (ModelKind::Half, 0.01, "linear"),
+            (ModelKind::Half, 0.0, "asymmetric"),
+            (ModelKind::Quarter, 0.0, "linear"),
+            (ModelKind::Quarter, 0.01, "asymmetric"),
+            (ModelKind::Full, 0.0, "linear"),
+            (ModelKind::Full, 0.01, "linear"),
         ] {
             let mut extra = vec![
                 ("episode_duration", Value::Float(0.5)),
                 ("road_class", Value::Str("A".into())),
                 ("speed_kmh", Value::Float(40.0)),
                 ("damper_tau", Value::Float(tau)),
+                ("damper_model", Value::Str(damper.into())),
             ];
             if model == ModelKind::Full {
                 extra.push(("params", anti_roll_bars()));
@@ -845,7 +854,7 @@ mod tests {
             let error = gradient_error(config, 3);
             assert!(
                 error < 1e-6,
-                "{model:?} tau {tau}: relative error {error:e}"
+                "{model:?} tau {tau} {damper}: relative error {error:e}"
             );
         }
     }

@@ -28,6 +28,10 @@ pub struct ModelOptions {
     pub travel_limit: f64,
     /// Stiffness of the bump stop engaged beyond `travel_limit` (N/m); 0 disables it.
     pub bump_stop_stiffness: f64,
+    /// The damper's compression coefficient over its rebound one: the damping coefficient `c`
+    /// acts in rebound (extension, V_rel > 0) and `compression_ratio * c` in compression, as
+    /// real dampers are built (`damper_model="asymmetric"`); 1 for the thesis' linear damper.
+    pub compression_ratio: f64,
 }
 
 impl Default for ModelOptions {
@@ -36,6 +40,7 @@ impl Default for ModelOptions {
             tire_liftoff: true,
             travel_limit: 0.1,
             bump_stop_stiffness: 0.0,
+            compression_ratio: 1.0,
         }
     }
 }
@@ -63,6 +68,18 @@ impl ModelOptions {
                 format!(
                     "must be a finite number >= 0 (N/m), got {}",
                     self.bump_stop_stiffness
+                ),
+            ));
+        }
+        if !(self.compression_ratio.is_finite()
+            && self.compression_ratio > 0.0
+            && self.compression_ratio <= 10.0)
+        {
+            return Err(Error::invalid(
+                "compression_ratio",
+                format!(
+                    "must be in (0, 10] (compression over rebound coefficient), got {}",
+                    self.compression_ratio
                 ),
             ));
         }
@@ -332,6 +349,32 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         }
     }
 
+    /// The coefficient (N*s/m) a damper commanded to `c` acts with at stroke velocity
+    /// `stroke_velocity` (m/s): `c` in rebound and, for an asymmetric damper, `compression_ratio
+    /// * c` in compression (V_rel < 0; at V_rel = 0 the force is zero either way).
+    #[inline(always)]
+    pub fn damping_in_effect<T: Real>(&self, c: T, stroke_velocity: T) -> T {
+        let ratio = self.options.compression_ratio;
+        if ratio == 1.0 {
+            c
+        } else {
+            T::select(stroke_velocity.lt(T::splat(0.0)), c * ratio, c)
+        }
+    }
+
+    /// The command (N*s/m) that makes a damper act with coefficient `c` at stroke velocity
+    /// `stroke_velocity` (m/s): the inverse of [`Self::damping_in_effect`] (`c` itself for the
+    /// linear damper and in rebound, `c / compression_ratio` in compression).
+    #[inline(always)]
+    pub fn command_for(&self, c: f64, stroke_velocity: f64) -> f64 {
+        let ratio = self.options.compression_ratio;
+        if ratio != 1.0 && stroke_velocity < 0.0 {
+            c / ratio
+        } else {
+            c
+        }
+    }
+
     /// Evaluate the equations of motion at state `s` with damping coefficients `c` (N*s/m) and
     /// road heights `road` (m) under each tyre. Returns the state derivative and the outputs.
     #[inline(always)]
@@ -381,8 +424,9 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         for w in 0..W {
             let kin = self.wheel_kinematics(s, w);
             let stroke = kin.stroke;
-            // F_d = c_d * V_rel (eqs 2.6, 2.21, 2.22).
-            let damper = c[w] * kin.stroke_velocity;
+            // F_d = c_d * V_rel (eqs 2.6, 2.21, 2.22), with c_d the rebound or the compression
+            // coefficient for an asymmetric damper.
+            let damper = self.damping_in_effect(c[w], kin.stroke_velocity) * kin.stroke_velocity;
             // Bump stop: a stiff spring acting on the stroke beyond +/- travel_limit.
             let bump_stop = if has_bump_stop {
                 ((stroke - limit).max(zero) + (stroke + limit).min(zero)) * bump_stop_stiffness
@@ -567,6 +611,60 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
                 + 0.5 * self.tire_stiffness[w] * tire * tire;
         }
         e
+    }
+}
+
+#[cfg(test)]
+mod damper_model_tests {
+    use super::*;
+    use crate::vehicle::half_car::HalfCar;
+
+    /// The asymmetric damper: the commanded coefficient in rebound, the ratio of it in
+    /// compression, never a force that feeds energy in; the linear one F = c V_rel; the
+    /// policies' inverse gives back the coefficient wanted.
+    #[test]
+    fn the_damper_force_follows_the_model_and_only_dissipates() {
+        let p = VehicleParams::thesis_half();
+        for ratio in [1.0, 0.5, 0.3] {
+            let options = ModelOptions {
+                compression_ratio: ratio,
+                ..ModelOptions::default()
+            };
+            let car = HalfCar::new(&p, options).unwrap();
+            for k in 0..200 {
+                let phase = k as f64 * 0.173;
+                // Body and wheel velocities of either sign: strokes extending and compressing.
+                let s = [
+                    0.01,
+                    phase.sin(),
+                    0.0,
+                    0.2 * phase.cos(),
+                    0.0,
+                    (1.3 * phase).cos(),
+                    0.0,
+                    -(0.7 * phase).sin(),
+                ];
+                let c = [1500.0, 900.0];
+                let (_, out) = car.eval(&s, &c, &[0.0, 0.0]);
+                for w in 0..2 {
+                    let v = out.kinematics.stroke_velocity[w];
+                    let f = out.damper_force[w];
+                    let expected = if v < 0.0 { ratio * c[w] * v } else { c[w] * v };
+                    assert!(
+                        (f - expected).abs() <= 1e-12 * expected.abs(),
+                        "ratio {ratio} v {v}"
+                    );
+                    assert!(f * v >= 0.0);
+                    let command = car.command_for(c[w], v);
+                    assert!((car.damping_in_effect(command, v) - c[w]).abs() <= 1e-12 * c[w]);
+                }
+            }
+        }
+        let bad = ModelOptions {
+            compression_ratio: 0.0,
+            ..ModelOptions::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().name, "compression_ratio");
     }
 }
 
