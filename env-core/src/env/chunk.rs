@@ -189,46 +189,62 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         io: ChunkIo<'_>,
         scratch: &mut SynthScratch,
     ) {
+        // The damper model is decided here, once: each variant is its own kernel, with no
+        // branch on it inside (see `Vehicle::eval_into_with`).
+        if shared.car.is_asymmetric() {
+            self.step_dispatch::<true>(shared, io, scratch)
+        } else {
+            self.step_dispatch::<false>(shared, io, scratch)
+        }
+    }
+
+    #[inline(always)]
+    fn step_dispatch<const ASYMMETRIC: bool>(
+        &mut self,
+        shared: &Shared<W, S>,
+        io: ChunkIo<'_>,
+        scratch: &mut SynthScratch,
+    ) {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f")
                 && std::arch::is_x86_feature_detected!("avx512vl")
             {
                 // SAFETY: the features were just detected.
-                return unsafe { self.step_avx512(shared, io, scratch) };
+                return unsafe { self.step_avx512::<ASYMMETRIC>(shared, io, scratch) };
             }
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the feature was just detected.
-                return unsafe { self.step_avx2(shared, io, scratch) };
+                return unsafe { self.step_avx2::<ASYMMETRIC>(shared, io, scratch) };
             }
         }
-        self.step_portable(shared, io, scratch)
+        self.step_portable::<ASYMMETRIC>(shared, io, scratch)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
-    unsafe fn step_avx512(
+    unsafe fn step_avx512<const ASYMMETRIC: bool>(
         &mut self,
         shared: &Shared<W, S>,
         io: ChunkIo<'_>,
         scratch: &mut SynthScratch,
     ) {
-        self.step_portable(shared, io, scratch)
+        self.step_portable::<ASYMMETRIC>(shared, io, scratch)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn step_avx2(
+    unsafe fn step_avx2<const ASYMMETRIC: bool>(
         &mut self,
         shared: &Shared<W, S>,
         io: ChunkIo<'_>,
         scratch: &mut SynthScratch,
     ) {
-        self.step_portable(shared, io, scratch)
+        self.step_portable::<ASYMMETRIC>(shared, io, scratch)
     }
 
     #[inline(always)]
-    fn step_portable(
+    fn step_portable<const ASYMMETRIC: bool>(
         &mut self,
         shared: &Shared<W, S>,
         io: ChunkIo<'_>,
@@ -240,12 +256,12 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         // stays inlined into the vector-unit-specific callers.)
         let mut road_buffer = take_road_buffer();
         road_buffer.resize((2 * shared.config.substeps + 1) * W, L::splat(0.0));
-        self.step_with_road(shared, io, scratch, &mut road_buffer);
+        self.step_with_road::<ASYMMETRIC>(shared, io, scratch, &mut road_buffer);
         put_road_buffer(road_buffer);
     }
 
     #[inline(always)]
-    fn step_with_road(
+    fn step_with_road<const ASYMMETRIC: bool>(
         &mut self,
         shared: &Shared<W, S>,
         io: ChunkIo<'_>,
@@ -303,7 +319,10 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         for sub in 0..substeps {
             held = shared.damper.respond(&mut self.coefficient, &command);
             let road0 = *road_at(2 * sub);
-            let k1 = shared.car.eval_into(&self.state, &held, &road0, &mut out);
+            let k1 =
+                shared
+                    .car
+                    .eval_into_with::<L, ASYMMETRIC>(&self.state, &held, &road0, &mut out);
             let squares = self.accumulator.push(
                 &shared.metrics,
                 &out,
@@ -346,13 +365,16 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                         StageTime::Mid => road_at(2 * sub + 1),
                         StageTime::End => road_at(2 * sub + 2),
                     };
-                    shared.car.derivative(s, &held, road)
+                    shared.car.derivative_with::<L, ASYMMETRIC>(s, &held, road)
                 },
             );
         }
-        shared
-            .car
-            .eval_into(&self.state, &held, road_at(2 * substeps), &mut out);
+        shared.car.eval_into_with::<L, ASYMMETRIC>(
+            &self.state,
+            &held,
+            road_at(2 * substeps),
+            &mut out,
+        );
         let end = &out;
 
         let mut state_sum = L::splat(0.0);

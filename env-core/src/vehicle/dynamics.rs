@@ -375,12 +375,18 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         }
     }
 
+    /// Whether the damper is asymmetric (`compression_ratio` != 1).
+    #[inline(always)]
+    pub fn is_asymmetric(&self) -> bool {
+        self.options.compression_ratio != 1.0
+    }
+
     /// Evaluate the equations of motion at state `s` with damping coefficients `c` (N*s/m) and
     /// road heights `road` (m) under each tyre. Returns the state derivative and the outputs.
     #[inline(always)]
     pub fn eval<T: Real>(&self, s: &[T; S], c: &[T; W], road: &[T; W]) -> ([T; S], Outputs<T, W>) {
         let mut out = Outputs::zeroed();
-        let ds = self.evaluate(s, c, road, Some(&mut out));
+        let ds = self.eval_into(s, c, road, &mut out);
         (ds, out)
     }
 
@@ -394,19 +400,55 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         road: &[T; W],
         out: &mut Outputs<T, W>,
     ) -> [T; S] {
-        self.evaluate(s, c, road, Some(out))
+        if self.is_asymmetric() {
+            self.evaluate::<T, true>(s, c, road, Some(out))
+        } else {
+            self.evaluate::<T, false>(s, c, road, Some(out))
+        }
     }
 
     /// State derivative only.
     #[inline(always)]
     pub fn derivative<T: Real>(&self, s: &[T; S], c: &[T; W], road: &[T; W]) -> [T; S] {
-        self.evaluate(s, c, road, None)
+        if self.is_asymmetric() {
+            self.evaluate::<T, true>(s, c, road, None)
+        } else {
+            self.evaluate::<T, false>(s, c, road, None)
+        }
+    }
+
+    /// [`Self::eval_into`] with the damper model fixed at compile time (`ASYMMETRIC` must be
+    /// [`Self::is_asymmetric`]): the engine's kernel decides once per chunk step, so that its
+    /// inner loop carries no branch on it (the linear damper then costs what it always did).
+    #[inline(always)]
+    pub fn eval_into_with<T: Real, const ASYMMETRIC: bool>(
+        &self,
+        s: &[T; S],
+        c: &[T; W],
+        road: &[T; W],
+        out: &mut Outputs<T, W>,
+    ) -> [T; S] {
+        debug_assert_eq!(ASYMMETRIC, self.is_asymmetric());
+        self.evaluate::<T, ASYMMETRIC>(s, c, road, Some(out))
+    }
+
+    /// [`Self::derivative`] with the damper model fixed at compile time (see
+    /// [`Self::eval_into_with`]).
+    #[inline(always)]
+    pub fn derivative_with<T: Real, const ASYMMETRIC: bool>(
+        &self,
+        s: &[T; S],
+        c: &[T; W],
+        road: &[T; W],
+    ) -> [T; S] {
+        debug_assert_eq!(ASYMMETRIC, self.is_asymmetric());
+        self.evaluate::<T, ASYMMETRIC>(s, c, road, None)
     }
 
     /// The equations of motion, written once: the state derivative, and the outputs into
     /// `record` when given (after inlining, the `None` case computes only the derivative).
     #[inline(always)]
-    fn evaluate<T: Real>(
+    fn evaluate<T: Real, const ASYMMETRIC: bool>(
         &self,
         s: &[T; S],
         c: &[T; W],
@@ -426,7 +468,11 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             let stroke = kin.stroke;
             // F_d = c_d * V_rel (eqs 2.6, 2.21, 2.22), with c_d the rebound or the compression
             // coefficient for an asymmetric damper.
-            let damper = self.damping_in_effect(c[w], kin.stroke_velocity) * kin.stroke_velocity;
+            let damper = if ASYMMETRIC {
+                self.damping_in_effect(c[w], kin.stroke_velocity) * kin.stroke_velocity
+            } else {
+                c[w] * kin.stroke_velocity
+            };
             // Bump stop: a stiff spring acting on the stroke beyond +/- travel_limit.
             let bump_stop = if has_bump_stop {
                 ((stroke - limit).max(zero) + (stroke + limit).min(zero)) * bump_stop_stiffness
