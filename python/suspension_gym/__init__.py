@@ -74,7 +74,10 @@ def simulate(**kwargs: Any) -> dict[str, Any]:
       between the left and right ISO tracks, ``bump_side`` [``"both"``; ``"left"``, ``"right"``]
     - ``speed_kmh`` [60], ``duration`` (s) [10], ``dt`` (s) [1e-4]
     - ``tire_liftoff`` [True; False is the thesis' linear tyre], ``travel_limit`` (m) [0.1],
-      ``bump_stop_stiffness`` (N/m) [0 = none], ``damper_tau`` (s) [0 = ideal damper]
+      ``bump_stop_stiffness`` (N/m) [0 = none], ``damper_tau`` (s) [0 = ideal damper],
+      ``damper_model`` [``"linear"``; ``"asymmetric"``: the coefficient in rebound,
+      ``compression_ratio`` (0.5) times it in compression, the law's wanted coefficient
+      commanded over the ratio in compression]
     - ``controller``: a law of :data:`suspension_gym.baselines.NAMES` [``"passive"``];
       ``controller_params``: dict, e.g. ``{"alpha": 0.85}`` for ``hybrid_sh_gh``;
       ``clipped_lqr`` is designed as the baseline designs it
@@ -84,7 +87,7 @@ def simulate(**kwargs: Any) -> dict[str, Any]:
     Returns a dict of numpy arrays: ``t``, ``heave``, ``heave_acc``, ``pitch`` and ``pitch_acc``
     (half and full car), ``roll`` and ``roll_acc`` (full car); per wheel, shape
     ``(T, n_wheels)``, front first (full car: FL, FR, RL, RR): ``wheel_acc``,
-    ``body_acc`` (at the mount), ``deflection``, ``stroke_velocity``, ``damping``,
+    ``body_acc`` (at the mount), ``deflection``, ``stroke_velocity``, ``damping`` (commanded),
     ``damper_force``, ``tire_force`` (dynamic), ``road``; ``transmissibility_freq`` (Hz) and
     ``transmissibility`` (F, n_wheels); and ``metrics``, a dict of floats.
 
