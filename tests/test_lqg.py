@@ -100,11 +100,13 @@ def deviation(obs, names, state_names, e_matrix):
     return x - e_matrix @ road
 
 
-def test_the_filter_tracks_the_state_from_the_sensors():
+@pytest.mark.parametrize("damper", [{}, {"damper_model": "asymmetric"}])
+def test_the_filter_tracks_the_state_from_the_sensors(damper):
     # The linear model (no lift-off) on the default road, from the true initial state (the
     # engine starts at rest on the road, the filter's prior): the estimate follows the
-    # deviation from equilibrium, which a full observation gives for the comparison.
-    env = gym.make(HALF_CAR_ID, observation_mode="full", tire_liftoff=False)
+    # deviation from equilibrium, which a full observation gives for the comparison. With the
+    # asymmetric damper the filter predicts with it (as well as with the linear one).
+    env = gym.make(HALF_CAR_ID, observation_mode="full", tire_liftoff=False, **damper)
     names, state_names = env.unwrapped.observation_names, env.unwrapped.state_names
     pi = baselines.make("clipped_lqg", env)
     e_matrix = _core.sensor_model("half")["e"]

@@ -157,13 +157,14 @@ def test_pickled_envs_continue_with_the_same_noise_and_history():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"observation_noise": {"body_acc": -0.1}}, "observation_noise.*finite number >= 0"),
-        ({"observation_noise": {"body_acc": float("nan")}}, "observation_noise.*finite number >= 0"),
+        ({"observation_noise": {"body_acc": -0.1}}, "observation_noise.*finite number between 0 and"),
+        ({"observation_noise": {"body_acc": float("nan")}}, "observation_noise.*finite number between 0 and"),
         ({"observation_noise": {"accelerometer": 0.1}}, "observation_noise.*unknown signal 'accelerometer'"),
         ({"observation_noise": {"damping": 0.1}}, "observation_noise.*damper's own state"),
         ({"observation_noise": {"damping_front": 0.1}}, "observation_noise.*damper's own state"),
         ({"observation_noise": {"state": 0.1}}, "observation_noise.*unknown signal 'state'"),  # sensors mode
         ({"observation_noise": 0.1}, "observation_noise.*dict"),
+        ({"observation_noise": {"body_acc": 1e7}}, "observation_noise.*between 0 and 1e6"),
         ({"observation_delay": -1}, "observation_delay.*>= 0"),
         ({"observation_delay": 1001}, "observation_delay.*between 0 and 1000"),
         ({"observation_delay": 1.5}, "observation_delay"),
@@ -187,3 +188,31 @@ def test_full_observations_take_state_and_tyre_deflection_noise():
     assert np.std(y[:, tyre] - x[:, tyre]) == pytest.approx(1e-5, rel=0.06)
     sensors = [i for i in range(len(names)) if i not in state + tyre]
     np.testing.assert_array_equal(y[:, sensors], x[:, sensors])
+
+
+def test_after_an_autoreset_the_delayed_observations_are_the_new_episodes():
+    """No measurement of an ended episode leaks into the next: its first `delay` observations
+    repeat the new reset's measurement (native vector env, NEXT_STEP: the reset step's obs)."""
+    delay, n = 3, 2
+    kwargs = dict(episode_duration=0.1, observation_mode="full")
+    late = gym.make_vec(HALF_CAR_ID, num_envs=n, vectorization_mode="vector_entry_point", observation_delay=delay, **kwargs)
+    ideal = gym.make_vec(HALF_CAR_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    names = late.unwrapped.observation_names
+    measured = [i for i, name in enumerate(names) if not name.startswith("damping")]
+    action = np.tile(late.single_action_space.high, (n, 1))
+    x, y = [late.reset(seed=9)[0]], [ideal.reset(seed=9)[0]]
+    resets = []
+    for step in range(1, 40):
+        a, b = late.step(action), ideal.step(action)
+        x.append(a[0])
+        y.append(b[0])
+        if a[3].any() or a[2].any():
+            resets.append(step + 1)  # NEXT_STEP: the following step is the reset
+    assert resets
+    x, y = np.array(x), np.array(y)
+    for r in resets:
+        if r + delay >= len(x):
+            continue
+        for k in range(delay + 1):
+            np.testing.assert_array_equal(x[r + k][:, measured], y[r][:, measured], err_msg=f"reset at {r}, +{k}")
+        np.testing.assert_array_equal(x[r + delay + 1][:, measured], y[r + 1][:, measured])

@@ -87,9 +87,10 @@ def simulate(**kwargs: Any) -> dict[str, Any]:
     Returns a dict of numpy arrays: ``t``, ``heave``, ``heave_acc``, ``pitch`` and ``pitch_acc``
     (half and full car), ``roll`` and ``roll_acc`` (full car); per wheel, shape
     ``(T, n_wheels)``, front first (full car: FL, FR, RL, RR): ``wheel_acc``,
-    ``body_acc`` (at the mount), ``deflection``, ``stroke_velocity``, ``damping`` (commanded),
-    ``damper_force``, ``tire_force`` (dynamic), ``road``; ``transmissibility_freq`` (Hz) and
-    ``transmissibility`` (F, n_wheels); and ``metrics``, a dict of floats.
+    ``body_acc`` (at the mount), ``deflection``, ``stroke_velocity``, ``damping`` (held: the
+    command after the lag; an asymmetric damper's rebound one), ``damper_force``,
+    ``tire_force`` (dynamic), ``road``; ``transmissibility_freq`` (Hz) and ``transmissibility``
+    (F, n_wheels); and ``metrics``, a dict of floats.
 
     Invalid values raise ``ValueError`` naming the keyword; an unknown keyword raises
     :class:`suspension_gym.errors.UnexpectedKeywordError` (a ``TypeError`` and a ``ValueError``).

@@ -219,16 +219,22 @@ pub struct Estimator<const W: usize, const S: usize> {
 }
 
 impl<const W: usize, const S: usize> Estimator<W, S> {
-    /// The filter of `lqg` for a vehicle with `params` observed every `control_dt` s and
+    /// The filter of `lqg` for a vehicle with `params` and a damper of `compression_ratio`
+    /// (1: linear; see `ModelOptions::compression_ratio`) observed every `control_dt` s and
     /// integrated with RK4 steps of `physics_dt` s (the environment's; `control_dt` a whole
     /// multiple of `physics_dt`).
     pub fn new(
         lqg: ClippedLqg,
         params: &VehicleParams,
+        compression_ratio: f64,
         control_dt: f64,
         physics_dt: f64,
     ) -> Result<Self> {
-        let car = Vehicle::<W, S>::new(params, ModelOptions::linear())?;
+        let options = ModelOptions {
+            compression_ratio,
+            ..ModelOptions::linear()
+        };
+        let car = Vehicle::<W, S>::new(params, options)?;
         if lqg.lqr.gain.len() != W * S || lqg.filter_gain.len() != S * W * SIGNALS_PER_CORNER {
             return Err(Error::invalid(
                 "filter_gain",
@@ -409,8 +415,8 @@ mod tests {
         let car = HalfCar::new(&VehicleParams::thesis_half(), ModelOptions::linear()).unwrap();
         let x0 = [0.01, -0.2, 0.003, 0.1, -0.004, 0.5, 0.002, -0.3];
         for filter in [vec![0.0; 80], vec![0.01; 80]] {
-            let est =
-                Estimator::<2, 8>::new(gains::<2, 8>(filter), &car.params, 0.01, 0.001).unwrap();
+            let est = Estimator::<2, 8>::new(gains::<2, 8>(filter), &car.params, 1.0, 0.01, 0.001)
+                .unwrap();
             assert!(track(&est, x0, x0, [900.0, 1500.0], 300, 300) < 1e-12);
         }
     }
@@ -453,9 +459,10 @@ mod tests {
     fn a_kalman_gain_corrects_a_wrong_initial_estimate() {
         let p = VehicleParams::thesis_half();
         let c = [1290.0, 1620.0];
-        let open = Estimator::<2, 8>::new(gains::<2, 8>(vec![0.0; 80]), &p, 0.01, 0.001).unwrap();
+        let open =
+            Estimator::<2, 8>::new(gains::<2, 8>(vec![0.0; 80]), &p, 1.0, 0.01, 0.001).unwrap();
         let gain = kalman_gain(&open, c);
-        let est = Estimator::<2, 8>::new(gains::<2, 8>(gain), &p, 0.01, 0.001).unwrap();
+        let est = Estimator::<2, 8>::new(gains::<2, 8>(gain), &p, 1.0, 0.01, 0.001).unwrap();
         let x0 = [0.02, -0.3, 0.005, 0.2, -0.01, 0.6, 0.004, -0.4];
         // Start from the equilibrium while the car moves: the error dies out within a second.
         let error = track(&est, x0, [0.0; 8], c, 100, 10);
@@ -500,19 +507,20 @@ mod tests {
         let p = VehicleParams::thesis_half();
         let lqg = gains::<2, 8>(vec![0.0; 80]);
         assert_eq!(
-            Estimator::<2, 8>::new(lqg.clone(), &p, 0.0105, 0.001)
+            Estimator::<2, 8>::new(lqg.clone(), &p, 1.0, 0.0105, 0.001)
                 .unwrap_err()
                 .name,
             "control_dt"
         );
         assert_eq!(
-            Estimator::<2, 8>::new(lqg.clone(), &p, 0.01, -1.0)
+            Estimator::<2, 8>::new(lqg.clone(), &p, 1.0, 0.01, -1.0)
                 .unwrap_err()
                 .name,
             "physics_dt"
         );
         assert!(
-            Estimator::<1, 4>::new(lqg, &VehicleParams::thesis_quarter(), 0.01, 0.001).is_err()
+            Estimator::<1, 4>::new(lqg, &VehicleParams::thesis_quarter(), 1.0, 0.01, 0.001)
+                .is_err()
         );
     }
 }

@@ -209,7 +209,13 @@ impl<const W: usize, const S: usize> Typed<W, S> {
                     // Say which entry is missing.
                     find(names, &damping_names[0])?;
                 }
-                let estimator = Estimator::new(lqg, params, setup.control_dt, setup.physics_dt)?;
+                let estimator = Estimator::new(
+                    lqg,
+                    params,
+                    setup.compression_ratio,
+                    setup.control_dt,
+                    setup.physics_dt,
+                )?;
                 TypedLaw::Lqg {
                     estimator: Box::new(estimator),
                     estimates: Vec::new(),

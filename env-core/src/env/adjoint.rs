@@ -136,7 +136,7 @@ impl<const W: usize> OutputAdjoint<W> {
 /// adds to `s_bar` and `c_bar` the adjoints of the state and of the damping given the adjoint
 /// `ds_bar` of the state derivative and `out_bar` of the tyre forces and strokes. Reads of the
 /// vehicle: `spring_stiffness`, `tire_stiffness`, `tire_force_floor`, `inv_unsprung_mass`,
-/// `options.travel_limit`, `options.bump_stop_stiffness`, `has_anti_roll`,
+/// `options.travel_limit`, `options.bump_stop_stiffness`, `options.compression_ratio`, `has_anti_roll`,
 /// `anti_roll_stiffness`, `anti_roll_partner`, `WHEEL_OFFSET`, `HAS_ROLL`, and through `body`
 /// the levers and inertias ([`BodyMotions::of`]).
 ///
@@ -144,6 +144,7 @@ impl<const W: usize> OutputAdjoint<W> {
 /// ```text
 /// D_w = sum_m lever[m][w] q_m - x2_w          V_w = sum_m lever[m][w] q_m_dot - x2_w_dot
 /// F_w = k_s D_w + c_w V_w + k_b ((D_w - L)^+ + (D_w + L)^-) + k_arb,w (D_w - D_partner(w))
+///       (asymmetric damper: c_w (V_w^+ + r V_w^-) in place of c_w V_w, r the compression ratio)
 /// T_w = max(k_t (road_w - x2_w), floor_w)
 /// x2_w_ddot = (F_w + T_w) / M_u,w             q_m_ddot = -sum_w lever[m][w] F_w * inv_inertia_m
 /// ```
@@ -199,11 +200,17 @@ pub fn eval_vjp<const W: usize, const S: usize>(
             d += force_bar[w] * bump_stop_stiffness;
         }
         stroke_bar[w] += d;
-        // F_d = c_eff V with c_eff = c, or ratio * c in compression (piecewise linear in c and V).
+        // F_d = c V, or for the asymmetric damper c (max(V, 0) + ratio min(V, 0)): piecewise
+        // linear in c and V, dF/dc = F / c and dF/dV = c times the side's factor.
         let velocity = kin.stroke_velocity[w];
-        let factor = car.damping_in_effect(1.0, velocity);
-        velocity_bar[w] = force_bar[w] * (c[w] * factor);
-        c_bar[w] += force_bar[w] * velocity * factor;
+        if car.is_asymmetric() {
+            let ratio = car.options.compression_ratio;
+            velocity_bar[w] = force_bar[w] * (c[w] * car.damping_in_effect(1.0, velocity));
+            c_bar[w] += force_bar[w] * (velocity.max(0.0) + velocity.min(0.0) * ratio);
+        } else {
+            velocity_bar[w] = force_bar[w] * c[w];
+            c_bar[w] += force_bar[w] * velocity;
+        }
         if Vehicle::<W, S>::HAS_ROLL && car.has_anti_roll {
             // The bar's torsion k (D_w - D_partner) in F_w.
             let bar = force_bar[w] * car.anti_roll_stiffness[w];

@@ -209,6 +209,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         {
             if std::arch::is_x86_feature_detected!("avx512f")
                 && std::arch::is_x86_feature_detected!("avx512vl")
+                && std::arch::is_x86_feature_detected!("avx512dq")
             {
                 // SAFETY: the features were just detected.
                 return unsafe { self.step_avx512::<ASYMMETRIC>(shared, io, scratch) };

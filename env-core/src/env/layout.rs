@@ -38,7 +38,8 @@ pub const SENSOR_SIGNALS: [(&str, &str, &str); 5] = [
 pub enum EntryKind {
     /// A signal measured at a damper ([`SENSOR_SIGNALS`]).
     Sensor,
-    /// The damping coefficient in effect, normalised to [0, 1] over [c_min, c_max].
+    /// The damping coefficient in effect (the rebound one for an asymmetric damper), normalised
+    /// to [0, 1] over [c_min, c_max].
     Damping,
     /// An entry of the physical state (`observation_mode="full"`).
     State,
@@ -119,7 +120,8 @@ impl ObservationLayout {
                     "-",
                     EntryKind::Damping,
                     Some(w),
-                    "damping coefficient in effect, (c - c_min) / (c_max - c_min)".to_string(),
+                    "damping coefficient in effect (an asymmetric damper's rebound one), (c - c_min) / (c_max - c_min)"
+                        .to_string(),
                 )
             });
         }

@@ -164,7 +164,9 @@ impl Windows<'_> {
     #[inline]
     unsafe fn interpolate_gathered<const W: usize>(&self, road_buffer: &mut [L], w: usize) {
         use std::arch::x86_64::*;
-        // Every lane's window addressed from the first lane's: an offset in samples per lane.
+        // Every lane's window addressed from the first lane's: lane i's samples at the offset
+        // (in samples) between its window and lane 0's, which may lie in another allocation
+        // (each lane has its road); the gathers only read, inside each lane's own window.
         let base = self.windows[0].as_ptr();
         let offsets: [i64; LANES] = std::array::from_fn(|lane| {
             (self.windows[lane].as_ptr() as isize - base as isize) as i64
@@ -187,7 +189,12 @@ impl Windows<'_> {
                 let u = _mm512_add_pd(start, _mm512_mul_pd(_mm512_set1_pd(k as f64), advance));
                 let floor =
                     _mm512_roundscale_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(u);
-                let j = _mm512_min_epi64(_mm512_cvttpd_epi64(floor), last);
+                // Clamped to [0, last] (the type invariant makes both bounds idle; they only
+                // guard the loads, as the portable loop's `min` does).
+                let j = _mm512_max_epi64(
+                    _mm512_min_epi64(_mm512_cvttpd_epi64(floor), last),
+                    _mm512_setzero_si512(),
+                );
                 let index = _mm512_add_epi64(offsets, j);
                 let h0 = _mm512_i64gather_pd::<8>(index, base.cast());
                 let h1 = _mm512_i64gather_pd::<8>(_mm512_add_epi64(index, one), base.cast());
@@ -260,12 +267,18 @@ mod tests {
                 last: [0; LANES],
             };
             for lane in 0..LANES {
-                let advance = if trial % 10 == 0 {
-                    0.25 // stage positions on the samples themselves
+                // Every tenth trial: stage positions on the samples themselves (u integer).
+                let on_samples = trial % 10 == 0;
+                let advance = if on_samples {
+                    0.25
                 } else {
                     uniform_range(&mut rng, 0.0, 0.5)
                 };
-                let start = uniform_range(&mut rng, 0.0, 1.0);
+                let start = if on_samples {
+                    0.0
+                } else {
+                    uniform_range(&mut rng, 0.0, 1.0)
+                };
                 let needed = (start + advance * (count - 1) as f64) as usize + 2;
                 let from = uniform_index(&mut rng, 300);
                 windows.windows[lane] = &road[lane][from..=from + needed];

@@ -197,8 +197,8 @@ const OPS_PER_ROAD_HEIGHT: (f64, f64) = (7.0, 2.0);
 
 impl<const W: usize, const S: usize> Shared<W, S> {
     /// The operations of one sub-environment's physics substep, phase by phase, in this
-    /// configuration (the per-control-step work, the commands and the observation, spread
-    /// over the substeps).
+    /// configuration (the per-control-step observation spread over the substeps; the commands'
+    /// clipping, once per control step, is not counted).
     pub(super) fn operation_counts(&self) -> Vec<PhaseCount> {
         let substeps = self.config.substeps as f64;
         let car = &self.car;

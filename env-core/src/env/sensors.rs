@@ -18,6 +18,9 @@ use crate::serial::{Reader, Writer};
 
 /// Longest delay accepted (control steps).
 pub const MAX_OBSERVATION_DELAY: usize = 1000;
+/// Largest noise standard deviation accepted (in the entry's unit): far beyond any signal, and
+/// far below what would overflow the float32 observation.
+pub const MAX_OBSERVATION_NOISE: f64 = 1e6;
 
 /// The sensor options of an environment, as given.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -30,7 +33,9 @@ pub struct SensorOptions {
     pub delay: usize,
 }
 
-/// The signal group an entry belongs to, as `observation_noise` names it.
+/// The signal group an entry belongs to, as `observation_noise` names it (a sensor entry is its
+/// signal's name plus the corner's suffix; `stroke_velocity` is tried before `stroke`, the
+/// order of [`SENSOR_SIGNALS`]).
 fn group_of(layout: &ObservationLayout, index: usize) -> &'static str {
     let entry = &layout.entries[index];
     match entry.kind {
@@ -46,11 +51,6 @@ fn group_of(layout: &ObservationLayout, index: usize) -> &'static str {
 }
 
 impl SensorOptions {
-    /// Whether the sensors are ideal (the engine's exact observation).
-    pub fn is_ideal(&self) -> bool {
-        self.delay == 0 && self.noise.iter().all(|(_, std)| *std == 0.0)
-    }
-
     /// Check the options against the observation `layout` and resolve them: the noise standard
     /// deviation of every entry.
     pub fn noise_per_entry(&self, layout: &ObservationLayout) -> Result<Vec<f64>> {
@@ -67,11 +67,11 @@ impl SensorOptions {
         let mut std = vec![0.0; layout.len()];
         let mut by_entry = vec![false; layout.len()];
         for (name, value) in &self.noise {
-            if !(value.is_finite() && *value >= 0.0) {
+            if !(value.is_finite() && (0.0..=MAX_OBSERVATION_NOISE).contains(value)) {
                 return Err(Error::invalid(
                     "observation_noise",
                     format!(
-                        "the standard deviation of {name:?} must be a finite number >= 0, got {value}"
+                        "the standard deviation of '{name}' must be a finite number between 0 and {MAX_OBSERVATION_NOISE:e}, got {value}"
                     ),
                 ));
             }
@@ -234,7 +234,9 @@ impl SensorState {
         self.newest = r.u64()? as usize;
         self.history = r.f64s()?.into_iter().map(|v| v as f32).collect();
         let rows = sensing.delay + 1;
-        if sensing.delay > 0 && (self.newest >= rows || !self.history.len().is_multiple_of(rows)) {
+        let full = rows * sensing.noise_std.len();
+        let fits = self.history.is_empty() || self.history.len() == full;
+        if sensing.delay > 0 && (self.newest >= rows || !fits) {
             return Err(Error::invalid(
                 "state",
                 "saved sensor history is inconsistent",

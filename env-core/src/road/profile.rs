@@ -172,7 +172,8 @@ impl SampledProfile {
         // The last position's sample, plus one for interpolation and one for rounding.
         let last = i + (u0 + du * count.saturating_sub(1) as f64) as usize + 2;
         // (NaN positions fail the comparisons: the caller then walks lane by lane.)
-        (du >= 0.0 && u0 >= 0.0 && last <= n).then(|| (&self.heights[i..=last], u0, du))
+        (du.is_finite() && du >= 0.0 && u0 >= 0.0 && last <= n)
+            .then(|| (&self.heights[i..=last], u0, du))
     }
 
     /// Hint the processor to fetch the samples around `x` into cache (a no-op where there is

@@ -362,6 +362,16 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         }
     }
 
+    /// The asymmetric damper's force (N) at stroke velocity `v` (m/s) when commanded to `c`
+    /// (N*s/m): `c * (max(v, 0) + compression_ratio * min(v, 0))`, i.e. `c v` in rebound and
+    /// `compression_ratio c v` in compression, written with max/min so that it compiles to two
+    /// vector instructions and no blend.
+    #[inline(always)]
+    pub fn asymmetric_damper_force<T: Real>(&self, c: T, v: T) -> T {
+        let zero = T::splat(0.0);
+        c * (v.max(zero) + v.min(zero) * self.options.compression_ratio)
+    }
+
     /// The command (N*s/m) that makes a damper act with coefficient `c` at stroke velocity
     /// `stroke_velocity` (m/s): the inverse of [`Self::damping_in_effect`] (`c` itself for the
     /// linear damper and in rebound, `c / compression_ratio` in compression).
@@ -469,7 +479,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             // F_d = c_d * V_rel (eqs 2.6, 2.21, 2.22), with c_d the rebound or the compression
             // coefficient for an asymmetric damper.
             let damper = if ASYMMETRIC {
-                self.damping_in_effect(c[w], kin.stroke_velocity) * kin.stroke_velocity
+                self.asymmetric_damper_force(c[w], kin.stroke_velocity)
             } else {
                 c[w] * kin.stroke_velocity
             };
