@@ -161,12 +161,27 @@ def _numba_info() -> str:
     return f"numba {numba.__version__}, threading layer {numba.threading_layer()}"
 
 
+def repository_root() -> pathlib.Path | None:
+    """The repository checkout whose ``env-core`` the throughput harness is built from: the one
+    this package is in (an editable install), else the current directory or one of its parents
+    (an installed package run from a checkout), else None."""
+    here = pathlib.Path(__file__).resolve().parents[2]
+    cwd = pathlib.Path.cwd().resolve()
+    for root in (here, cwd, *cwd.parents):
+        if (root / "env-core" / "Cargo.toml").exists():
+            return root
+    return None
+
+
 def throughput_binary() -> pathlib.Path:
     """The engine's throughput harness (``env-core/src/bin/throughput.rs``), built with cargo
-    from the repository this package is in (the harness is not part of the wheel)."""
-    root = pathlib.Path(__file__).resolve().parents[2]
-    if not (root / "env-core" / "Cargo.toml").exists():
-        raise RuntimeError("the Rust-engine-alone figures need the repository checkout (cargo builds the harness)")
+    in the repository checkout (:func:`repository_root`; the harness is not part of the wheel)."""
+    root = repository_root()
+    if root is None:
+        raise RuntimeError(
+            "the Rust-engine-alone figures need the repository checkout (cargo builds the harness): "
+            "run from the checkout or one of its directories"
+        )
     subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "env-core", "--bin", "throughput"], cwd=root, check=True)
     return root / "target" / "release" / "throughput"
 
