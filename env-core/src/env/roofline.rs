@@ -195,6 +195,19 @@ pub struct PhaseCount {
 /// (2). (The index arithmetic and the loads are integer work.)
 const OPS_PER_ROAD_HEIGHT: (f64, f64) = (7.0, 2.0);
 
+/// The operations `run` performs, `per_substep` times per physics substep, as the count of
+/// `phase`.
+fn count(phase: &'static str, per_substep: f64, run: impl FnOnce()) -> PhaseCount {
+    take_count();
+    run();
+    let (ops, fusable) = take_count();
+    PhaseCount {
+        phase,
+        ops: ops as f64 * per_substep,
+        fusable: fusable as f64 * per_substep,
+    }
+}
+
 impl<const W: usize, const S: usize> Shared<W, S> {
     /// The operations of one sub-environment's physics substep, phase by phase, in this
     /// configuration (the per-control-step observation spread over the substeps; the commands'
@@ -207,87 +220,66 @@ impl<const W: usize, const S: usize> Shared<W, S> {
         let state: [Counted; S] = std::array::from_fn(|k| Counted::of(1e-3 * (k as f64 + 1.0)));
         let coefficient: [Counted; W] = std::array::from_fn(|w| Counted::of(self.damper.c_max[w]));
         let road: [Counted; W] = std::array::from_fn(|w| Counted::of(2e-3 * w as f64));
-        let mut counts = Vec::new();
-        let mut phase = |phase: &'static str, per_substep: f64, run: &mut dyn FnMut()| {
-            take_count();
-            run();
-            let (ops, fusable) = take_count();
-            counts.push(PhaseCount {
-                phase,
-                ops: ops as f64 * per_substep,
-                fusable: fusable as f64 * per_substep,
-            });
-        };
-        phase("damper (command lag)", 1.0, &mut || {
+        let mut out = Outputs::zeroed();
+        let damper = count("damper (command lag)", 1.0, || {
             let mut held = coefficient;
             let _ = self.damper.respond(&mut held, &coefficient);
         });
-        let mut out = Outputs::zeroed();
-        phase(
-            "equations of motion with outputs (stage 1)",
-            1.0,
-            &mut || {
-                let _ = car.eval_into(&state, &coefficient, &road, &mut out);
-            },
-        );
-        phase("equations of motion (stages 2-4)", 3.0, &mut || {
+        let stage_1 = count("equations of motion with outputs (stage 1)", 1.0, || {
+            let _ = car.eval_into(&state, &coefficient, &road, &mut out);
+        });
+        let stages_2_to_4 = count("equations of motion (stages 2-4)", 3.0, || {
             let _ = car.derivative(&state, &coefficient, &road);
         });
         let k1 = car.derivative(&state, &coefficient, &road);
-        take_count();
         // RK4: the stage states and the combination, with the derivatives not counted (the
         // stage closure returns k1 again without evaluating).
-        phase("RK4 stage states and combination", 1.0, &mut || {
+        let rk4 = count("RK4 stage states and combination", 1.0, || {
             let mut next = state;
             rk4_advance(&mut next, &k1, self.physics_dt, |_, _: StageTime| k1);
         });
-        phase("ISO 2631 Wk filter (heave)", 1.0, &mut || {
-            let mut wk = WkState::new();
-            let _ = self.metrics.wk.filter(&mut wk, out.heave_acc);
+        let wk = count("ISO 2631 Wk filter (heave)", 1.0, || {
+            let _ = self.metrics.wk.filter(&mut WkState::new(), out.heave_acc);
         });
-        phase("metrics: sums, peaks, counters", 1.0, &mut || {
-            let mut accumulator = Accumulator::<Counted, W>::new();
-            let heave = state[0];
+        let mut metrics = count("metrics: sums, peaks, counters", 1.0, || {
             let (pitch, roll) = (
                 Vehicle::<W, S>::pitch_of(&state),
                 Vehicle::<W, S>::roll_of(&state),
             );
-            let _ = accumulator.push(&self.metrics, &out, heave, pitch, roll);
+            let _ =
+                Accumulator::<Counted, W>::new().push(&self.metrics, &out, state[0], pitch, roll);
         });
-        // The push includes the Wk filter, counted on its own above.
-        let wk = counts[counts.len() - 2].clone();
-        let metrics = counts.last_mut().expect("pushed above");
+        // The push includes the Wk filter, counted on its own.
         metrics.ops -= wk.ops;
         metrics.fusable -= wk.fusable;
         // The reward: the five squares summed per substep (chunk.rs).
-        counts.push(PhaseCount {
+        let reward = PhaseCount {
             phase: "reward sums",
             ops: 5.0,
             fusable: 0.0,
-        });
+        };
         // 2 * substeps + 1 heights per wheel and control step.
         let heights = W as f64 * (2.0 * substeps + 1.0) / substeps;
-        counts.push(PhaseCount {
+        let road_interpolation = PhaseCount {
             phase: "road interpolation",
             ops: OPS_PER_ROAD_HEIGHT.0 * heights,
             fusable: OPS_PER_ROAD_HEIGHT.1 * heights,
-        });
-        // Per control step: the observation's evaluation at the step's end.
-        let per_step = 1.0 / substeps;
-        let mut phase = |phase: &'static str, run: &mut dyn FnMut()| {
-            take_count();
-            run();
-            let (ops, fusable) = take_count();
-            counts.push(PhaseCount {
-                phase,
-                ops: ops as f64 * per_step,
-                fusable: fusable as f64 * per_step,
-            });
         };
-        phase("observation (per control step)", &mut || {
+        // Per control step: the observation's evaluation at the step's end.
+        let observation = count("observation (per control step)", 1.0 / substeps, || {
             let _ = car.eval_into(&state, &coefficient, &road, &mut out);
         });
-        counts
+        vec![
+            damper,
+            stage_1,
+            stages_2_to_4,
+            rk4,
+            wk,
+            metrics,
+            reward,
+            road_interpolation,
+            observation,
+        ]
     }
 }
 

@@ -410,20 +410,28 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         road: &[T; W],
         out: &mut Outputs<T, W>,
     ) -> [T; S] {
-        if self.is_asymmetric() {
-            self.evaluate::<T, true>(s, c, road, Some(out))
-        } else {
-            self.evaluate::<T, false>(s, c, road, Some(out))
-        }
+        self.evaluate_either(s, c, road, Some(out))
     }
 
     /// State derivative only.
     #[inline(always)]
     pub fn derivative<T: Real>(&self, s: &[T; S], c: &[T; W], road: &[T; W]) -> [T; S] {
+        self.evaluate_either(s, c, road, None)
+    }
+
+    /// [`Self::evaluate`] with the damper model decided at run time.
+    #[inline(always)]
+    fn evaluate_either<T: Real>(
+        &self,
+        s: &[T; S],
+        c: &[T; W],
+        road: &[T; W],
+        record: Option<&mut Outputs<T, W>>,
+    ) -> [T; S] {
         if self.is_asymmetric() {
-            self.evaluate::<T, true>(s, c, road, None)
+            self.evaluate::<T, true>(s, c, road, record)
         } else {
-            self.evaluate::<T, false>(s, c, road, None)
+            self.evaluate::<T, false>(s, c, road, record)
         }
     }
 
