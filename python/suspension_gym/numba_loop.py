@@ -90,6 +90,17 @@ _Q_KS, _Q_KT, _Q_IMS, _Q_IMU, _Q_FL, _Q_IL, _Q_CMIN, _Q_CMAX, _Q_WH, _Q_WT, _Q_W
 
 
 @numba.njit(inline="always", fastmath=False, cache=True)
+def _clip(command, low, high):
+    """A command clipped to [low, high] as the engine's damper clips it."""
+    c = np.float64(command)
+    if not c > low:
+        c = low
+    if not c < high:
+        c = high
+    return c
+
+
+@numba.njit(inline="always", fastmath=False, cache=True)
 def _half_eval(x1, v1, th, om, x2f, v2f, x2r, v2r, cf, cr, rf, rr, p):
     """The equations of motion (dynamics.rs `evaluate`): the accelerations and what the reward
     and the observation read."""
@@ -181,16 +192,8 @@ def half_car_step(state, coefficient, steps, actions, road, p, dt, substeps, epi
     per_step = 2 * substeps + 1
     for i in numba.prange(state.shape[0]):
         # Commands, clipped to [c_min, c_max]; the ideal damper holds them over the step.
-        cf = np.float64(actions[i, 0])
-        if not cf > p[_H_CMINF]:
-            cf = p[_H_CMINF]
-        if not cf < p[_H_CMAXF]:
-            cf = p[_H_CMAXF]
-        cr = np.float64(actions[i, 1])
-        if not cr > p[_H_CMINR]:
-            cr = p[_H_CMINR]
-        if not cr < p[_H_CMAXR]:
-            cr = p[_H_CMAXR]
+        cf = _clip(actions[i, 0], p[_H_CMINF], p[_H_CMAXF])
+        cr = _clip(actions[i, 1], p[_H_CMINR], p[_H_CMAXR])
         x1 = state[i, 0]
         v1 = state[i, 1]
         th = state[i, 2]
@@ -343,11 +346,7 @@ def quarter_car_step(state, coefficient, steps, actions, road, p, dt, substeps, 
     inv_substeps = 1.0 / substeps
     per_step = 2 * substeps + 1
     for i in numba.prange(state.shape[0]):
-        c = np.float64(actions[i, 0])
-        if not c > p[_Q_CMIN]:
-            c = p[_Q_CMIN]
-        if not c < p[_Q_CMAX]:
-            c = p[_Q_CMAX]
+        c = _clip(actions[i, 0], p[_Q_CMIN], p[_Q_CMAX])
         x1 = state[i, 0]
         v1 = state[i, 1]
         x2 = state[i, 2]
