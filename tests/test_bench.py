@@ -155,3 +155,11 @@ def test_the_cli_writes_the_report_with_the_compute_bound(tmp_path):
     text = out.read_text()
     assert "| 16 | 1 |" in text and "| 16 | 2 |" in text
     assert "## Compute bound" in text and "env-steps/s without FMA" in text
+
+
+def test_without_a_checkout_the_cli_says_so_plainly(monkeypatch, capsys):
+    monkeypatch.setattr(bench, "repository_root", lambda: None)
+    with pytest.raises(SystemExit) as exit_info:
+        bench.main(["--model", "quarter", "--sizes", "16", "--repeats", "1", "--seconds", "0.05", "--no-numba"])
+    assert exit_info.value.code == 2
+    assert "need the repository checkout" in capsys.readouterr().err

@@ -578,9 +578,8 @@ def main(argv: list[str] | None = None) -> int:
             profile=args.profile,
         )
     except RuntimeError as error:
-        if str(error) != NUMBA_MISSING:
-            raise
-        parser.error(NUMBA_MISSING)
+        # numba asked for but missing, or no checkout to build the harness in: say so plainly.
+        parser.error(str(error))
     text = report(results)
     print(text)
     if args.out:
