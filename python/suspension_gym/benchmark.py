@@ -45,7 +45,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from . import ENV_IDS, HALF_CAR_ID, baselines, policy_file, thesis
+from . import ENV_IDS, HALF_CAR_ID, baselines, policy_file, residual, thesis
 
 #: Where the shipped agent lives, relative to the repository root.
 SHIPPED_AGENT = pathlib.Path("agents") / "ppo_half_car"
@@ -270,6 +270,11 @@ class AgentPolicy:
         #: observation mode of an agent without a record is found by :meth:`env_kwargs_for`).
         self.env_kwargs = {k: recorded[k] for k in AGENT_ENV_KEYWORDS if k in recorded}
         self.env_kwargs["normalize_actions"] = self.normalize_actions
+        #: The law a residual agent corrects (its record's ``residual``), else None: such an
+        #: agent's outputs are corrections, and :meth:`bind` makes the policy that acts.
+        self.residual: residual.ResidualSpec | None = (
+            residual.ResidualSpec.from_dict(self.record["residual"]) if self.record.get("residual") else None
+        )
         self._fitted: dict[str, dict[str, Any]] = {}
 
     def _load_npz(self, path: pathlib.Path) -> None:
@@ -330,10 +335,28 @@ class AgentPolicy:
             f"agent {self.name!r} takes {self.observation_dim} observations, but {env_id} gives {' or '.join(sizes)}"
         )
 
+    def bind(self, env: Any) -> Any:
+        """The policy that acts in `env` (a suspension_gym env, single or vector): the agent
+        itself, or for a residual agent a :class:`~suspension_gym.residual.ResidualPolicy` (the
+        law built for `env`, corrected by the agent)."""
+        if self.residual is None:
+            return self
+        return residual.ResidualPolicy(_Corrections(self), self.residual, env)
+
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, None]:
-        """Deterministic actions (float32) for ``(obs_dim,)`` or ``(N, obs_dim)``."""
+        """Deterministic actions (float32) for ``(obs_dim,)`` or ``(N, obs_dim)``. A residual
+        agent's outputs are no actions: ValueError, saying to :meth:`bind` it to the env."""
+        if self.residual is not None:
+            raise ValueError(
+                f"agent {self.name!r} corrects {self.residual.law!r} (a residual agent): act with agent.bind(env).predict(obs)"
+            )
+        return self.outputs(observation)
+
+    def outputs(self, observation: Any) -> tuple[np.ndarray, None]:
+        """The network's deterministic outputs (float32) for ``(obs_dim,)`` or ``(N, obs_dim)``:
+        actions, or a residual agent's corrections."""
         obs = np.asarray(observation, dtype=np.float64)
         if self._sb3 is not None:
             if self._vecnormalize is not None:
@@ -345,6 +368,26 @@ class AgentPolicy:
 
     def __repr__(self) -> str:
         return f"AgentPolicy({self.name!r}, {self.algorithm or 'unknown algorithm'}, {self.path})"
+
+
+def _bound(policy: Any, env: Any) -> Any:
+    """`policy` acting in `env`: a trained agent bound to it (:meth:`AgentPolicy.bind`), any
+    other policy as it is."""
+    return policy.bind(env) if isinstance(policy, AgentPolicy) else policy
+
+
+class _Corrections:
+    """A residual agent's outputs with the ``predict`` signature (what the residual policy adds)."""
+
+    def __init__(self, agent: AgentPolicy) -> None:
+        self.agent = agent
+        self.name = agent.name
+
+    def predict(self, observation: Any, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return self.agent.outputs(observation)
+
+    def __repr__(self) -> str:
+        return repr(self.agent)
 
 
 def load_agent(path: str | pathlib.Path) -> AgentPolicy:
@@ -435,6 +478,8 @@ def evaluate(
     venv: Any = gym.make_vec(env_id, num_envs=len(seeds), vectorization_mode="vector_entry_point", num_threads=1, **kwargs)
     if isinstance(policy, str):
         policy = baselines.make(law, venv, gains=gains)
+    else:
+        policy = _bound(policy, venv)
     if trace:
         venv.unwrapped.set_trace(0)
     obs, _ = venv.reset(seed=seeds)
@@ -1178,7 +1223,7 @@ def bump_clip(
         else:
             kwargs.update(_policy_env_kwargs(policy, suite.env_id))
         env: Any = gym.make(suite.env_id, disable_env_checker=True, **kwargs)
-        actor = baselines.make(law, env, gains=gains) if isinstance(policy, str) else policy
+        actor = baselines.make(law, env, gains=gains) if isinstance(policy, str) else _bound(policy, env)
         view = render.SideView(
             env.unwrapped.model, env.unwrapped.state_names, env.unwrapped.observation_names, env.unwrapped.params
         )

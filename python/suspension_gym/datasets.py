@@ -294,6 +294,8 @@ def collect(
     native = venv.unwrapped
     if isinstance(policy, str):
         policy = baselines.make(policy, native)
+    elif callable(getattr(policy, "bind", None)):  # a trained agent: a residual one acts through its law
+        policy = policy.bind(native)
     metadata = {
         "algorithm_name": algorithm_name or _policy_name(policy),
         "author": author,

@@ -35,7 +35,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from . import HALF_CAR_ID, QUARTER_CAR_ID, policy_file
+from . import HALF_CAR_ID, QUARTER_CAR_ID, baselines, policy_file, residual
 from .benchmark import SEED_BASE, import_sb3
 
 #: Training conditions: a random ISO class among A-D and a random speed in 40-100 km/h per
@@ -138,11 +138,22 @@ def export_policy(model: Any, vecnormalize: Any, path: pathlib.Path) -> None:
     )
 
 
-def evaluate_model(model: Any, vecnormalize: Any, env_id: str, env_kwargs: dict[str, Any], episodes: int) -> dict[str, float]:
-    """Mean return and metrics of the deterministic policy over `episodes` held-out episodes."""
+def evaluate_model(
+    model: Any,
+    vecnormalize: Any,
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    episodes: int,
+    residual_spec: residual.ResidualSpec | None = None,
+) -> dict[str, float]:
+    """Mean return and metrics of the deterministic policy over `episodes` held-out episodes
+    (the validation seeds from :data:`EVAL_SEED`); a residual agent's outputs correct
+    `residual_spec`'s law."""
     from .sb3 import SB3VecEnv
 
-    venv = gym.make_vec(env_id, num_envs=episodes, vectorization_mode="vector_entry_point", num_threads=1, **env_kwargs)
+    venv: Any = gym.make_vec(env_id, num_envs=episodes, vectorization_mode="vector_entry_point", num_threads=1, **env_kwargs)
+    if residual_spec is not None:
+        venv = residual.VectorResidualAction(venv, residual_spec)
     env = SB3VecEnv(venv)
     env.seed(EVAL_SEED)
     obs: Any = env.reset()  # Any: SB3's VecEnv.step is typed as returning an array, a dict or a tuple
@@ -163,6 +174,16 @@ def evaluate_model(model: Any, vecnormalize: Any, env_id: str, env_kwargs: dict[
         if values:
             out[key] = float(np.mean(values))
     return out
+
+
+class _ZeroCorrection:
+    """A model whose every correction is zero: the residual law alone."""
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+
+    def predict(self, observation: Any, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return np.zeros((np.asarray(observation).shape[0], self.width), dtype=np.float32), None
 
 
 def default_out(algo: str, env_id: str, root: pathlib.Path = pathlib.Path("runs")) -> pathlib.Path:
@@ -253,6 +274,26 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--buffer-size", type=_positive_int, default=1_000_000, help="SAC/TD3: replay buffer size")
     parser.add_argument("--net", type=_net, default="64,64", help="hidden layer sizes, comma separated")
     parser.add_argument(
+        "--residual-law",
+        choices=baselines.NAMES,
+        default=None,
+        help="train a correction of this baseline law's command (suspension_gym.residual): "
+        "command = clip(law + scale * action, -1, 1); its needs (e.g. observation_mode=full) are added "
+        "(default: none, the agent's action is the command)",
+    )
+    parser.add_argument("--residual-gains", choices=baselines.GAINS, default="tuned", help="the residual law's gains")
+    parser.add_argument(
+        "--residual-scale",
+        type=float,
+        default=0.5,
+        help=f"how far the correction may move the command, in (0, {residual.MAX_SCALE}]",
+    )
+    parser.add_argument(
+        "--keep-best",
+        action="store_true",
+        help="save the policy of the best evaluation (validation seeds, never the benchmark's) instead of the last",
+    )
+    parser.add_argument(
         "--out",
         type=pathlib.Path,
         default=None,
@@ -272,6 +313,18 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     if env_kwargs.get("normalize_actions") is not True:
         parser.error("argument --env-kwarg: training needs normalize_actions=true")
+    residual_spec = None
+    if args.residual_law is not None:
+        try:
+            residual_spec = residual.ResidualSpec(args.residual_law, args.residual_gains, args.residual_scale)
+        except ValueError as error:
+            parser.error(f"argument --residual-scale: {error}")
+        for key, value in residual_spec.env_kwargs().items():
+            if key in env_kwargs and env_kwargs[key] != value:
+                parser.error(f"argument --env-kwarg: --residual-law {args.residual_law} needs {key}={value!r}")
+            env_kwargs[key] = value
+    if args.keep_best and not args.eval_every:
+        parser.error("argument --keep-best: needs evaluations (--eval-every > 0)")
     if not 0 <= args.seed <= EVAL_SEED - args.n_envs:
         parser.error(
             f"argument --seed: the training seeds --seed ... --seed + --n-envs - 1 must lie in "
@@ -303,6 +356,11 @@ def main(argv: list[str] | None = None) -> int:
         )
     except ValueError as error:
         parser.error(f"argument --env-kwarg: {error}")
+    if residual_spec is not None:
+        try:
+            venv = residual.VectorResidualAction(venv, residual_spec)
+        except ValueError as error:
+            parser.error(f"argument --residual-gains: {error}")
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(max(1, (os.cpu_count() or 2) - args.num_threads))
     sb3_env = SB3VecEnv(venv)
@@ -353,27 +411,49 @@ def main(argv: list[str] | None = None) -> int:
         )
 
     evaluations: list[dict[str, Any]] = []
+    best_dir = out / "best"
+
+    def save(directory: pathlib.Path) -> None:
+        directory.mkdir(parents=True, exist_ok=True)
+        model.save(directory / "model.zip")
+        env.save(str(directory / "vecnormalize.pkl"))
+        export_policy(model, env, directory / "policy.npz")
 
     class Evaluate(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
             self.next_at = args.eval_every
+            self.best = -np.inf
 
         def _on_step(self) -> bool:
             if args.eval_every and self.num_timesteps >= self.next_at:
                 self.next_at += args.eval_every
                 result = {
                     "timesteps": int(self.num_timesteps),
-                    **evaluate_model(self.model, env, args.env_id, env_kwargs, args.eval_episodes),
+                    **evaluate_model(self.model, env, args.env_id, env_kwargs, args.eval_episodes, residual_spec),
                 }
                 evaluations.append(result)
                 print(f"eval at {result['timesteps']}: mean return {result['mean_return']:.1f}", file=sys.stderr, flush=True)
+                if args.keep_best and result["mean_return"] > self.best:
+                    self.best = result["mean_return"]
+                    save(best_dir)
             return True
 
     start = time.time()
+    law_evaluation = None
+    if residual_spec is not None:
+        # The law alone (a zero correction) on the same validation episodes: where training starts.
+        zero = _ZeroCorrection(int(np.prod(env.action_space.shape or (1,))))
+        law_evaluation = evaluate_model(zero, env, args.env_id, env_kwargs, args.eval_episodes, residual_spec)
+        print(f"the law alone: mean return {law_evaluation['mean_return']:.1f}", file=sys.stderr, flush=True)
     model.learn(total_timesteps=args.timesteps, callback=Evaluate(), progress_bar=not args.no_progress)
     wall = time.time() - start
-    final = evaluate_model(model, env, args.env_id, env_kwargs, args.eval_episodes)
+    final = evaluate_model(model, env, args.env_id, env_kwargs, args.eval_episodes, residual_spec)
+    selected = "last"
+    if args.keep_best and evaluations and max(e["mean_return"] for e in evaluations) > final["mean_return"]:
+        best = max(evaluations, key=lambda e: e["mean_return"])
+        selected = f"best evaluation, at {best['timesteps']} timesteps"
+        final = {k: v for k, v in best.items() if k != "timesteps"}
 
     warnings = []
     gradient_updates = int(getattr(model, "_n_updates", 0))
@@ -390,9 +470,15 @@ def main(argv: list[str] | None = None) -> int:
     for warning in warnings:
         print(f"suspension-gym-train: warning: {warning}", file=sys.stderr, flush=True)
 
-    model.save(out / "model.zip")
-    env.save(str(out / "vecnormalize.pkl"))
-    export_policy(model, env, out / "policy.npz")
+    if selected == "last":
+        save(out)
+    else:
+        for name in ("model.zip", "vecnormalize.pkl", "policy.npz"):
+            (best_dir / name).replace(out / name)
+    if best_dir.exists():
+        for leftover in best_dir.iterdir():
+            leftover.unlink()
+        best_dir.rmdir()
     record = {
         "command": [sys.executable, "-m", "suspension_gym.train", *(argv if argv is not None else sys.argv[1:])],
         "algo": args.algo,
@@ -416,6 +502,9 @@ def main(argv: list[str] | None = None) -> int:
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
         "evaluations": evaluations,
         "final_evaluation": final,
+        "selected": selected,
+        "residual": None if residual_spec is None else residual_spec.to_dict(),
+        "law_evaluation": law_evaluation,
         "warnings": warnings,
     }
     (out / "training_record.json").write_text(json.dumps(record, indent=2) + "\n")
