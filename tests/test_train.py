@@ -206,3 +206,45 @@ def test_invalid_values_are_usage_errors(argv, tmp_path, capsys):
         train.main(["--out", str(tmp_path / "out"), *argv])
     assert exit_info.value.code == 2 and "error:" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("residual_law", [None, "clipped_lqg"])
+def test_cmaes_trains_exports_and_its_evaluations_are_the_benchmarks(residual_law, tmp_path, capsys):
+    """--algo cmaes (no torch): the exported policy.npz acts as the searched network, and the
+    validation return in the record is what the benchmark's evaluation gives on the same seeds."""
+    out = tmp_path / "cmaes"
+    argv = ["--algo", "cmaes", "--out", str(out), *TINY, "--population", "4", "--episodes-per-candidate", "3"]
+    argv += ["--timesteps", "1200", "--eval-every", "300", "--eval-episodes", "3", "--keep-best", "--net", "8"]
+    if residual_law:
+        argv += ["--residual-law", residual_law]
+    assert train.main(argv) == 0
+    captured = capsys.readouterr()
+    assert "generations of 4" in captured.out and "eval at" in captured.err
+    record = json.loads((out / "training_record.json").read_text())
+    assert record["algo"] == "cmaes" and record["population"] == 4 and record["generations"] >= 2
+    assert record["timesteps"] >= 1200 and record["parameters"] == 12 * 8 + 8 + 8 * 2 + 2
+    assert "cma" in record["versions"] and not (out / "model.zip").exists()
+    assert len(record["evaluations"]) == record["generations"]
+    agent = benchmark.load_agent(out)
+    assert agent.algorithm == "CMA-ES" and agent.normalize_actions
+    kwargs = {**train.DEFAULT_ENV_KWARGS, "episode_duration": 0.5}
+    seeds = list(range(train.EVAL_SEED, train.EVAL_SEED + 3))
+    result = benchmark.evaluate(agent, HALF_CAR_ID, kwargs, seeds=seeds)
+    np.testing.assert_allclose(result["return"].mean(), record["final_evaluation"]["mean_return"], rtol=1e-6)
+    if residual_law:
+        assert record["law_evaluation"]["mean_return"] < 0 and agent.residual is not None
+
+
+def test_the_es_network_starts_at_the_law_and_exports_exactly():
+    from suspension_gym import es
+
+    network = es.Network(12, (8, 4), 2)
+    theta = network.initial(np.random.default_rng(0))
+    assert theta.size == network.parameter_count == 12 * 8 + 8 + 8 * 4 + 4 + 4 * 2 + 2
+    obs = _observations()
+    mean, var = obs.mean(axis=0), obs.var(axis=0)
+    x = es.standardise(obs, mean, var)
+    assert np.all(network.population_outputs([theta], x[None])[0] == 0.0)  # the output layer starts at zero
+    theta = theta + np.random.default_rng(1).normal(size=theta.size)
+    exported = network.export(theta, mean, var)
+    np.testing.assert_allclose(exported.act(obs), network.population_outputs([theta], x[None])[0], atol=1e-6)

@@ -47,8 +47,16 @@ import numpy as np
 
 from . import ENV_IDS, HALF_CAR_ID, baselines, policy_file, residual, thesis
 
-#: Where the shipped agent lives, relative to the repository root.
-SHIPPED_AGENT = pathlib.Path("agents") / "ppo_half_car"
+#: Where the shipped agents live, relative to the repository root: the PPO agent trained from
+#: scratch on the sensors, and the two CMA-ES residual agents, one on the clipped LQR (the full
+#: observation) and one on the clipped LQG (the sensors); see agents/README.md.
+SHIPPED_AGENTS = (
+    pathlib.Path("agents") / "ppo_half_car",
+    pathlib.Path("agents") / "cmaes_residual_lqr_half_car",
+    pathlib.Path("agents") / "cmaes_residual_lqg_half_car",
+)
+#: The first shipped agent (the PPO one).
+SHIPPED_AGENT = SHIPPED_AGENTS[0]
 #: The per-episode metrics the report summarises, with their units.
 METRICS = (
     ("iso_weighted_heave_rms", "ISO 2631 Wk heave RMS", "m/s^2"),
@@ -416,13 +424,23 @@ def repository_roots() -> list[pathlib.Path]:
     return list(dict.fromkeys(roots))
 
 
+def find_shipped_agents() -> list[pathlib.Path]:
+    """The directories of the shipped agents (:data:`SHIPPED_AGENTS`) that are in the repository
+    (the first root holding each)."""
+    found = []
+    for agent in SHIPPED_AGENTS:
+        for root in repository_roots():
+            candidate = root / agent
+            if (candidate / "policy.npz").exists() or (candidate / "model.zip").exists():
+                found.append(candidate)
+                break
+    return found
+
+
 def find_shipped_agent() -> pathlib.Path | None:
-    """The directory of the shipped agent (:data:`SHIPPED_AGENT` in the repository), or None."""
-    for root in repository_roots():
-        candidate = root / SHIPPED_AGENT
-        if (candidate / "policy.npz").exists() or (candidate / "model.zip").exists():
-            return candidate
-    return None
+    """The directory of the first shipped agent (:data:`SHIPPED_AGENT`, the PPO one), or None."""
+    found = [path for path in find_shipped_agents() if path.name == SHIPPED_AGENT.name]
+    return found[0] if found else None
 
 
 def _policy_env_kwargs(policy: Any, env_id: str) -> dict[str, Any]:
@@ -1212,7 +1230,7 @@ def bump_clip(
     reward = {r["policy"]: r["mean_reward"] for r in rows}
     laws = [n for n in results["policies"] if not n.startswith("agent:")]
     agents = [n for n in results["policies"] if n.startswith("agent:")]
-    shown = [max(laws, key=reward.__getitem__), agents[0] if agents else "passive"]
+    shown = [max(laws, key=reward.__getitem__), max(agents, key=reward.__getitem__) if agents else "passive"]
     frames: list[list[np.ndarray]] = []
     for name in shown:
         policy = policies[name]
@@ -1299,8 +1317,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=None,
         metavar="PATH",
-        help=f"trained agent to include (repeatable; default: the repository's {SHIPPED_AGENT} "
-        "if it is there and fits the model)",
+        help=f"trained agent to include (repeatable; default: the repository's {', '.join(map(str, SHIPPED_AGENTS))} "
+        "that are there and fit the model)",
     )
     parser.add_argument("--no-agent", action="store_true", help="classical laws only")
     parser.add_argument(
@@ -1407,14 +1425,14 @@ def main(argv: list[str] | None = None) -> int:
                 parser.error(f"argument --agent: cannot benchmark {path} on the {suite.model_name}: {error}")
             _add_agent(policies, agent, path)
     else:
-        shipped = find_shipped_agent()
-        if shipped is None:
+        shipped_agents = find_shipped_agents()
+        if not shipped_agents:
             print(
-                f"benchmark: no trained agent found (looked for {SHIPPED_AGENT} in "
+                f"benchmark: no trained agent found (looked for {', '.join(map(str, SHIPPED_AGENTS))} in "
                 f"{', '.join(str(r) for r in repository_roots())}); classical laws only",
                 file=sys.stderr,
             )
-        else:
+        for shipped in shipped_agents:
             try:
                 agent = load_agent(shipped)
                 agent.env_kwargs_for(suite.env_id)

@@ -45,6 +45,8 @@ DEFAULT_ENV_KWARGS: dict[str, Any] = {
     "road_class_choices": ["A", "B", "C", "D"],
     "speed_kmh_range": [40.0, 100.0],
 }
+#: The algorithms of ``--algo``.
+ALGORITHMS = ("ppo", "sac", "td3", "cmaes")
 #: Seeds of the evaluations during training: above the training seeds (--seed onwards, one per
 #: environment) and below the benchmark's (from suspension_gym.benchmark.SEED_BASE).
 EVAL_SEED = 10_000_000
@@ -248,7 +250,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help=f"environment keyword (JSON values), overriding the training defaults {json.dumps(DEFAULT_ENV_KWARGS)}; repeatable",
     )
-    parser.add_argument("--algo", choices=("ppo", "sac", "td3"), default="ppo", help="algorithm")
+    parser.add_argument(
+        "--algo",
+        choices=ALGORITHMS,
+        default="ppo",
+        help="algorithm: PPO, SAC, TD3 (Stable-Baselines3) or cmaes (evolution strategy over the network's weights, "
+        "suspension_gym.es; no torch)",
+    )
     parser.add_argument("--timesteps", type=_positive_int, default=24_000_000, help="environment steps to train")
     parser.add_argument("--n-envs", type=_positive_int, default=64, help="environments stepped together")
     parser.add_argument("--num-threads", type=_positive_int, default=1, help="engine threads (the learner uses the rest)")
@@ -272,6 +280,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--off-policy-batch-size", type=_positive_int, default=256, help="SAC/TD3: minibatch size of each gradient update"
     )
     parser.add_argument("--buffer-size", type=_positive_int, default=1_000_000, help="SAC/TD3: replay buffer size")
+    parser.add_argument(
+        "--population", type=_non_negative_int, default=0, help="cmaes: candidates per generation (0: CMA-ES's 4 + 3 ln(n))"
+    )
+    parser.add_argument(
+        "--episodes-per-candidate", type=_positive_int, default=32, help="cmaes: episodes each candidate drives per generation"
+    )
+    parser.add_argument("--sigma", type=float, default=0.02, help="cmaes: initial step size of the search")
     parser.add_argument("--net", type=_net, default="64,64", help="hidden layer sizes, comma separated")
     parser.add_argument(
         "--residual-law",
@@ -338,8 +353,11 @@ def main(argv: list[str] | None = None) -> int:
         out = default_out(args.algo, args.env_id)
     else:
         out = args.out
-        if (out / "model.zip").exists() and not args.overwrite:
-            parser.error(f"argument --out: {out} already holds a model.zip; give --overwrite to replace it, or another --out")
+        held = next((name for name in ("model.zip", "policy.npz") if (out / name).exists()), None)
+        if held is not None and not args.overwrite:
+            parser.error(f"argument --out: {out} already holds a {held}; give --overwrite to replace it, or another --out")
+    if args.algo == "cmaes":
+        return _train_cmaes(args, argv, env_kwargs, residual_spec, out, parser)
     try:
         sb3 = import_sb3()
         import torch
@@ -491,14 +509,7 @@ def main(argv: list[str] | None = None) -> int:
         "timesteps": int(model.num_timesteps),
         "gradient_updates": gradient_updates,
         "wall_time_s": round(wall, 1),
-        "versions": {
-            "python": platform.python_version(),
-            "suspension_gym": __import__("suspension_gym").__version__,
-            "stable_baselines3": sb3.__version__,
-            "torch": torch.__version__,
-            "gymnasium": gym.__version__,
-            "numpy": np.__version__,
-        },
+        "versions": _versions(stable_baselines3=sb3.__version__, torch=torch.__version__),
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
         "evaluations": evaluations,
         "final_evaluation": final,
@@ -512,6 +523,115 @@ def main(argv: list[str] | None = None) -> int:
         f"wrote {out}/model.zip, vecnormalize.pkl, policy.npz, training_record.json "
         f"({record['timesteps']} steps, {gradient_updates} gradient updates in {wall:.0f} s; "
         f"final mean return {final['mean_return']:.1f})"
+    )
+    return 0
+
+
+def _versions(**extra: str) -> dict[str, str]:
+    return {
+        "python": platform.python_version(),
+        "suspension_gym": __import__("suspension_gym").__version__,
+        **extra,
+        "gymnasium": gym.__version__,
+        "numpy": np.__version__,
+    }
+
+
+def _train_cmaes(
+    args: argparse.Namespace,
+    argv: list[str] | None,
+    env_kwargs: dict[str, Any],
+    residual_spec: residual.ResidualSpec | None,
+    out: pathlib.Path,
+    parser: argparse.ArgumentParser,
+) -> int:
+    """``--algo cmaes``: :func:`suspension_gym.es.search`, then the policy.npz and the record."""
+    from . import es
+
+    try:
+        cma = es.import_cma()
+    except ImportError as error:
+        parser.error(str(error))
+    if not args.sigma > 0 or not np.isfinite(args.sigma):
+        parser.error(f"argument --sigma: must be a positive number, got {args.sigma}")
+    try:
+        gym.make(args.env_id, **env_kwargs).close()
+    except ValueError as error:
+        parser.error(f"argument --env-kwarg: {error}")
+    out.mkdir(parents=True, exist_ok=True)
+    bar = None
+    if not args.no_progress:
+        try:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=args.timesteps, unit="step", desc="cmaes")
+        except ImportError:  # tqdm is in the train extra
+            bar = None
+
+    def log(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
+    start = time.time()
+    law_evaluation = None
+    eval_seeds = list(range(EVAL_SEED, EVAL_SEED + args.eval_episodes))
+    if residual_spec is not None:
+        rollouts = es.Rollouts(args.env_id, env_kwargs, len(eval_seeds), args.num_threads, residual_spec)
+        law_evaluation = es._summary(rollouts.run(lambda obs: np.zeros((len(obs), rollouts.action_dim)), eval_seeds))
+        rollouts.close()
+        log(f"the law alone: mean return {law_evaluation['mean_return']:.1f}")
+    result = es.search(
+        args.env_id,
+        env_kwargs,
+        residual_spec,
+        hidden=args.net,
+        episodes=args.episodes_per_candidate,
+        population=args.population or None,
+        sigma=args.sigma,
+        timesteps=args.timesteps,
+        seed=args.seed,
+        num_threads=args.num_threads,
+        eval_every=args.eval_every,
+        eval_seeds=eval_seeds,
+        train_seed_limit=EVAL_SEED,
+        keep_best=args.keep_best,
+        progress=None if bar is None else bar.update,
+        log=log,
+    )
+    wall = time.time() - start
+    if bar is not None:
+        bar.close()
+    policy_file.write(out / "policy.npz", result.policy)
+    for stale in ("model.zip", "vecnormalize.pkl"):
+        if (out / stale).exists():
+            (out / stale).unlink()
+    record = {
+        "command": [sys.executable, "-m", "suspension_gym.train", *(argv if argv is not None else sys.argv[1:])],
+        "algo": args.algo,
+        "env_id": args.env_id,
+        "env_kwargs": env_kwargs,
+        "n_envs": result.population * args.episodes_per_candidate,
+        "seed": args.seed,
+        "arguments": {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}
+        | {"out": str(out.resolve())},
+        "timesteps": result.timesteps,
+        "generations": result.generations,
+        "population": result.population,
+        "parameters": result.network.parameter_count,
+        "gradient_updates": 0,
+        "wall_time_s": round(wall, 1),
+        "versions": _versions(cma=cma.__version__),
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+        "evaluations": result.evaluations,
+        "final_evaluation": result.final_evaluation,
+        "selected": result.selected,
+        "residual": None if residual_spec is None else residual_spec.to_dict(),
+        "law_evaluation": law_evaluation,
+        "warnings": [],
+    }
+    (out / "training_record.json").write_text(json.dumps(record, indent=2) + "\n")
+    print(
+        f"wrote {out}/policy.npz, training_record.json ({result.timesteps} steps, {result.generations} generations of "
+        f"{result.population} in {wall:.0f} s; {result.selected}: mean return {result.final_evaluation['mean_return']:.1f})"
     )
     return 0
 

@@ -6,13 +6,17 @@
 //! prints one line `<model> car, N = <n>, <threads> threads: <rate> env-steps/s`;
 //! `python -m suspension_gym.bench` runs it for its "Rust engine alone" column.
 //!
+//! `throughput --realism ...` steps with every realism option on: measurement noise on the five
+//! sensor signals of every corner, a delay of 2 control steps and the asymmetric damper (the
+//! realism issue's throughput target is against the default, same run).
+//!
 //! `throughput --ops [model]` prints instead the floating-point operations per sub-environment
 //! and physics substep: a first line `substeps <n>` (physics substeps per control step), then
 //! one line per phase `<ops> <fusable> <phase>` and a last line `<ops> <fusable> total` (see
 //! `env_core::env::roofline`), for the report's compute bound.
 
 use env_core::{
-    AutoresetMode, EngineBuffers, EnvConfig, EnvKind, ModelKind, Result, Seeds, new_engine,
+    AutoresetMode, EngineBuffers, EnvConfig, EnvKind, ModelKind, Result, Seeds, Value, new_engine,
 };
 
 /// Step `n_envs` sub-environments of `config` over `threads` threads for `steps` control steps
@@ -53,12 +57,25 @@ fn engine_throughput(
 fn main() {
     let mut args: Vec<String> = std::env::args().collect();
     let ops = args.iter().any(|a| a == "--ops");
-    args.retain(|a| a != "--ops");
+    let realism = args.iter().any(|a| a == "--realism");
+    args.retain(|a| a != "--ops" && a != "--realism");
     let model = ModelKind::parse(args.get(1).map(String::as_str).unwrap_or("half")).expect("model");
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1024);
     let threads: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(2);
     let steps: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(200);
-    let config = EnvConfig::from_keywords(model, EnvKind::Vector, vec![], AutoresetMode::NextStep)
+    let keywords = if realism {
+        let noise = ["body_velocity", "stroke_velocity", "stroke", "wheel_velocity", "body_acc"]
+            .map(|signal| (signal.to_string(), 1e-3))
+            .to_vec();
+        vec![
+            ("observation_noise".to_string(), Value::Map(noise)),
+            ("observation_delay".to_string(), Value::Int(2)),
+            ("damper_model".to_string(), Value::Str("asymmetric".to_string())),
+        ]
+    } else {
+        vec![]
+    };
+    let config = EnvConfig::from_keywords(model, EnvKind::Vector, keywords, AutoresetMode::NextStep)
         .expect("config")
         .config;
     if ops {
