@@ -126,8 +126,8 @@ class Rollouts:
         self.rows = rows
         self.spec = residual_spec
         self.law = None if residual_spec is None else residual_spec.make_law(self.venv)
-        self.observation_dim = int(self.venv.single_observation_space.shape[0])
-        self.action_dim = int(self.venv.single_action_space.shape[0])
+        self.observation_dim = int(np.prod(self.venv.single_observation_space.shape or (1,)))
+        self.action_dim = int(np.prod(self.venv.single_action_space.shape or (1,)))
 
     def run(
         self,
@@ -260,7 +260,7 @@ def search(
     probe = Rollouts(env_id, env_kwargs, episodes, num_threads, residual_spec)
     network = Network(probe.observation_dim, tuple(hidden), probe.action_dim)
     theta0 = network.initial(rng)
-    mean, var = observation_statistics(probe, network, theta0, rng.integers(0, train_seed_limit, size=episodes))
+    mean, var = observation_statistics(probe, network, theta0, rng.integers(0, train_seed_limit, size=episodes).tolist())
     probe.close()
     options = {"seed": seed + 1, "verbose": -9, "CMA_diagonal": True}
     if population:
@@ -278,7 +278,7 @@ def search(
     spent, generation, next_eval = 0, 0, eval_every
     while spent < timesteps:
         thetas = strategy.ask()
-        seeds = rng.integers(0, train_seed_limit, size=episodes)
+        seeds = rng.integers(0, train_seed_limit, size=episodes).tolist()
         returns, rows = candidate_returns(rollouts, network, thetas, seeds, mean, var)
         strategy.tell(thetas, list(-returns))
         generation += 1
