@@ -332,3 +332,22 @@ def test_tradeoff_labels_do_not_overlap_and_the_title_names_the_suite(tmp_path):
     ]
     assert not overlapping
     plots._pyplot().close(fig)
+
+
+def test_the_held_out_suite_runs_conditions_and_seeds_nothing_else_uses(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["--held-out", "--no-agent", "--no-plots", "--no-bound", "--policies", "passive", "--gains", "thesis"]
+    assert benchmark.main([*argv, "--duration", "0.2", "--seeds", "1", "--out", str(out)]) == 0
+    suite = json.loads((out / "suite.json").read_text())
+    names = [c["name"] for c in suite["conditions"]]
+    assert len(names) == 4 * 5 + 3 and "ISO A 30 km/h" in names and "ISO D 110 km/h" in names and "bump 90 km/h" in names
+    grid = benchmark.Suite()
+    assert not set(names) & {c.name for c in grid.conditions()}
+    seeds = [s for c in suite["conditions"] for s in c["seeds"]]
+    assert min(seeds) == benchmark.HELD_OUT_SEED_BASE > max(s for c in grid.conditions() for s in c.seeds)
+    from suspension_gym import tune
+
+    assert min(seeds) > tune.VALIDATION_SEED_BASE + 1000 * 16  # above the tuning seeds (16 conditions of < 1000 seeds)
+    with pytest.raises(SystemExit):
+        benchmark.main(["--held-out", "--quick", "--out", str(out)])
+    assert "--held-out: not allowed with --quick" in capsys.readouterr().err

@@ -180,6 +180,18 @@ QUICK_SUITE = Suite(
     episode_duration=2.0,
     frontier_alphas=(0.0, 0.5, 1.0),
 )
+#: First seed of the held-out suite (disjoint from training's < 10,000,000, the validation seeds
+#: from 10,000,000, the suite's from 20,000,000 and the tuning's from 30,000,000).
+HELD_OUT_SEED_BASE = 40_000_000
+#: The held-out suite: conditions no training, tuning or suite uses. Speeds between and beyond
+#: the suite's grid (30 and 110 km/h are outside the training range 40-100 too), bumps at speeds
+#: the suite does not drive, seeds of their own.
+HELD_OUT_SUITE = Suite(
+    speeds_kmh=(30.0, 50.0, 70.0, 90.0, 110.0),
+    bump_speeds_kmh=(50.0, 70.0, 90.0),
+    seeds_per_condition=3,
+    seed_base=HELD_OUT_SEED_BASE,
+)
 
 
 #: Environment keywords a training record fixes for its agent: the agent's observations and
@@ -1313,6 +1325,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", default="results", help="directory for the report files")
     parser.add_argument("--quick", action="store_true", help="reduced suite (class C 60 km/h, bump 60 km/h, 2 s)")
     parser.add_argument(
+        "--held-out",
+        action="store_true",
+        help="the held-out suite: classes A-D at 30, 50, 70, 90, 110 km/h and bumps at 50, 70, 90 km/h, "
+        f"3 seeds each from {HELD_OUT_SEED_BASE} (conditions and seeds no training, tuning or suite uses)",
+    )
+    parser.add_argument(
         "--agent",
         action="append",
         default=None,
@@ -1366,7 +1384,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
 
-    suite = dataclasses.replace(QUICK_SUITE) if args.quick else Suite()
+    if args.quick and args.held_out:
+        parser.error("argument --held-out: not allowed with --quick")
+    suite = dataclasses.replace(QUICK_SUITE) if args.quick else dataclasses.replace(HELD_OUT_SUITE) if args.held_out else Suite()
     suite.env_id = ENV_IDS[args.model]
     if args.classes is not None:
         if not args.classes:
