@@ -248,3 +248,16 @@ def test_the_es_network_starts_at_the_law_and_exports_exactly():
     theta = theta + np.random.default_rng(1).normal(size=theta.size)
     exported = network.export(theta, mean, var)
     np.testing.assert_allclose(exported.act(obs), network.population_outputs([theta], x[None])[0], atol=1e-6)
+
+
+def test_a_cmaes_run_is_reproducible_from_its_seed(tmp_path):
+    """The recorded command of a shipped CMA-ES agent reproduces it: the same seed gives the same
+    policy.npz, and another seed another one."""
+    base = ["--algo", "cmaes", *TINY, "--population", "4", "--episodes-per-candidate", "2", "--net", "4"]
+    base += ["--timesteps", "800", "--residual-law", "clipped_lqr"]
+    for name, seed in (("a", "3"), ("b", "3"), ("c", "4")):
+        assert train.main([*base, "--seed", seed, "--out", str(tmp_path / name)]) == 0
+    policies = {name: np.load(tmp_path / name / "policy.npz") for name in "abc"}
+    for key in policies["a"].files:
+        np.testing.assert_array_equal(policies["a"][key], policies["b"][key])
+    assert not np.array_equal(policies["a"]["w1"], policies["c"]["w1"])
