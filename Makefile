@@ -1,5 +1,5 @@
 # The two commands of the README's quick start:
-#   make benchmark   set up and run the main job (classical laws and the shipped agent)
+#   make benchmark   set up and run the main job (classical laws and the shipped agents)
 #   make test        set up and run every test (cargo test, the lint, pytest, then pytest again with the rllib extra)
 # Each creates the virtual environment .venv if needed and (re)installs the package from this
 # checkout: Python dependencies from PyPI, the Rust extension built by maturin.

@@ -248,7 +248,12 @@ def test_the_shipped_agent_is_found_from_any_working_directory(tmp_path):
     )
     assert run.returncode == 0, run.stderr
     assert f"including agent 'ppo_half_car' (ppo) from {shipped}" in run.stderr
-    assert _summary(tmp_path / "out")[-1]["policy"] == "agent:ppo_half_car"
+    # Every shipped agent, the residual ones acting through their laws.
+    shipped_all = benchmark.find_shipped_agents()
+    assert [p.name for p in shipped_all] == [p.name for p in benchmark.SHIPPED_AGENTS]
+    for path in shipped_all[1:]:
+        assert f"including agent '{path.name}' (CMA-ES) from {path}" in run.stderr
+    assert [r["policy"] for r in _summary(tmp_path / "out")][-3:] == [f"agent:{p.name}" for p in shipped_all]
 
 
 def test_the_benchmark_says_when_it_found_no_agent(tmp_path, monkeypatch, capsys):

@@ -43,7 +43,9 @@ def test_the_gap_closed_at_a_glance_is_the_recorded_one():
     claims = {
         "clipped_lqg:tuned": r"tuned `clipped_lqg` closes (\d+\.\d) %",
         "hybrid_sh_gh:tuned": r"tuned `hybrid_sh_gh` (\d+\.\d) %",
-        "agent:ppo_half_car": r"the shipped agent (\d+\.\d) %",
+        "agent:ppo_half_car": r"the PPO agent (\d+\.\d) %",
+        "agent:cmaes_residual_lqg_half_car": r"the sensor agent closes (\d+\.\d) %",
+        "agent:cmaes_residual_lqr_half_car": r"the full observation agent (\d+\.\d) %",
     }
     for policy, pattern in claims.items():
         match = re.search(pattern, glance)
@@ -56,8 +58,16 @@ def test_the_gap_closed_at_a_glance_is_the_recorded_one():
 def test_the_results_at_a_glance_are_the_recorded_ones():
     glance = README.split("## Results at a glance")[1].split("\n## ")[0]
     recorded = recorded_rewards()
-    agent = next(name for name in recorded if name.startswith("agent:"))
-    claims = {agent: re.search(r"shipped PPO agent \*\*(-?\d+\.\d)\*\*", glance)}
+    claims = {
+        "agent:ppo_half_car": re.search(r"shipped PPO agent \*\*(-?\d+\.\d)\*\*", glance),
+        "agent:cmaes_residual_lqr_half_car": re.search(r"residual agents \*\*(-?\d+\.\d)\*\*", glance),
+        "agent:cmaes_residual_lqg_half_car": re.search(r"full observation\) and \*\*(-?\d+\.\d)\*\*", glance),
+        "clipped_lqr:tuned": re.search(r"tuned clipped LQR scores\s+(-\d+\.\d)", glance),
+        "clipped_lqg:tuned": re.search(r"tuned clipped LQG (-\d+\.\d)", glance),
+    }
+    # The agents are said to be the best of every policy.
+    best = max(recorded, key=recorded.__getitem__)
+    assert best.startswith("agent:cmaes_residual_"), best
     for law in ("hybrid_sh_gh_b", "passive", "mixed_sh_add", "clipped_lqr"):
         claims[law] = re.search(rf"`{law}`[^-\d]*(-\d+\.\d)", glance)
     for policy, match in claims.items():

@@ -27,3 +27,11 @@ def test_the_full_suite_reproduces_the_recorded_tables(model, tmp_path, monkeypa
     assert benchmark.main(["--model", model, "--out", str(tmp_path), "--no-plots"]) == 0
     for name in TABLES:
         assert (tmp_path / name).read_text() == (REPORTS[model] / name).read_text(), name
+
+
+def test_the_held_out_suite_reproduces_its_recorded_tables(tmp_path):
+    """``python -m suspension_gym.benchmark --held-out --no-bound --no-plots --out
+    baselines/results/held_out``: conditions and seeds no training or tuning used."""
+    assert benchmark.main(["--held-out", "--no-bound", "--no-plots", "--out", str(tmp_path)]) == 0
+    for name in ("summary.csv", "episodes.csv", "suite.json"):
+        assert (tmp_path / name).read_text() == (RECORDED / "held_out" / name).read_text(), name
