@@ -16,7 +16,8 @@
 //! `env_core::env::roofline`), for the report's compute bound.
 
 use env_core::{
-    AutoresetMode, EngineBuffers, EnvConfig, EnvKind, ModelKind, Result, Seeds, Value, new_engine,
+    AutoresetMode, EngineBuffers, EnvConfig, EnvKind, ModelKind, Result, SENSOR_SIGNALS, Seeds,
+    Value, new_engine,
 };
 
 /// Step `n_envs` sub-environments of `config` over `threads` threads for `steps` control steps
@@ -64,20 +65,25 @@ fn main() {
     let threads: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(2);
     let steps: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(200);
     let keywords = if realism {
-        let noise = ["body_velocity", "stroke_velocity", "stroke", "wheel_velocity", "body_acc"]
-            .map(|signal| (signal.to_string(), 1e-3))
-            .to_vec();
+        let noise = SENSOR_SIGNALS
+            .iter()
+            .map(|(signal, _, _)| (signal.to_string(), 1e-3))
+            .collect();
         vec![
             ("observation_noise".to_string(), Value::Map(noise)),
             ("observation_delay".to_string(), Value::Int(2)),
-            ("damper_model".to_string(), Value::Str("asymmetric".to_string())),
+            (
+                "damper_model".to_string(),
+                Value::Str("asymmetric".to_string()),
+            ),
         ]
     } else {
         vec![]
     };
-    let config = EnvConfig::from_keywords(model, EnvKind::Vector, keywords, AutoresetMode::NextStep)
-        .expect("config")
-        .config;
+    let config =
+        EnvConfig::from_keywords(model, EnvKind::Vector, keywords, AutoresetMode::NextStep)
+            .expect("config")
+            .config;
     if ops {
         println!("substeps {}", config.substeps);
         let engine = new_engine(config, 1, 1, 0).expect("engine");

@@ -123,8 +123,9 @@ pub(super) struct Sensing {
     noisy: Vec<usize>,
     /// Delay (control steps).
     delay: usize,
-    /// Whether each entry is a measurement (delayed), not the damper's own state.
-    measured: Vec<bool>,
+    /// The runs of consecutive measured entries (delayed; the damper's own state is not), as
+    /// index ranges: the delay copies each run at once.
+    measured: Vec<std::ops::Range<usize>>,
 }
 
 impl Sensing {
@@ -136,11 +137,7 @@ impl Sensing {
                 .collect(),
             noise_std,
             delay: options.delay,
-            measured: layout
-                .entries
-                .iter()
-                .map(|e| e.kind != EntryKind::Damping)
-                .collect(),
+            measured: measured_runs(layout),
         })
     }
 
@@ -149,6 +146,22 @@ impl Sensing {
     pub(super) fn is_ideal(&self) -> bool {
         self.noisy.is_empty() && self.delay == 0
     }
+}
+
+/// The runs of consecutive entries of `layout` that are measurements (every kind but the
+/// damping entries).
+fn measured_runs(layout: &ObservationLayout) -> Vec<std::ops::Range<usize>> {
+    let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
+    for (i, entry) in layout.entries.iter().enumerate() {
+        if entry.kind == EntryKind::Damping {
+            continue;
+        }
+        match runs.last_mut() {
+            Some(run) if run.end == i => run.end = i + 1,
+            _ => runs.push(i..i + 1),
+        }
+    }
+    runs
 }
 
 /// One sub-environment's sensors: the noise generator and the last `delay + 1` measurements.
@@ -208,10 +221,8 @@ impl SensorState {
         }
         let oldest = (self.newest + 1) % rows;
         let old = &self.history[oldest * dim..(oldest + 1) * dim];
-        for (i, value) in row.iter_mut().enumerate() {
-            if sensing.measured[i] {
-                *value = old[i];
-            }
+        for run in &sensing.measured {
+            row[run.clone()].copy_from_slice(&old[run.clone()]);
         }
     }
 
