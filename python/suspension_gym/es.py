@@ -224,9 +224,16 @@ class SearchResult:
     population: int
 
 
-def _summary(result: dict[str, np.ndarray]) -> dict[str, float]:
+#: The episode metrics a validation result averages (with the mean return), here and in
+#: :func:`suspension_gym.train.evaluate_model`.
+VALIDATION_METRICS = ("iso_weighted_heave_rms", "pitch_acc_rms", "tyre_load_ratio_rms", "stroke_peak")
+
+
+def summary(result: dict[str, np.ndarray]) -> dict[str, float]:
+    """A validation result: the mean return and the means of :data:`VALIDATION_METRICS` over
+    the episodes of `result` (as :meth:`Rollouts.run` returns them)."""
     out = {"mean_return": float(np.mean(result["return"]))}
-    for key in ("iso_weighted_heave_rms", "pitch_acc_rms", "tyre_load_ratio_rms", "stroke_peak"):
+    for key in VALIDATION_METRICS:
         if key in result:
             out[key] = float(np.nanmean(result[key]))
     return out
@@ -271,7 +278,7 @@ def search(
     validation = Rollouts(env_id, env_kwargs, len(eval_seeds), num_threads, residual_spec)
 
     def evaluate(theta: np.ndarray) -> dict[str, float]:
-        return _summary(candidate_returns(validation, network, [theta], eval_seeds, mean, var)[1])
+        return summary(candidate_returns(validation, network, [theta], eval_seeds, mean, var)[1])
 
     evaluations: list[dict[str, Any]] = []
     best: tuple[float, np.ndarray, int] | None = None

@@ -35,7 +35,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from . import HALF_CAR_ID, QUARTER_CAR_ID, baselines, policy_file, residual
+from . import HALF_CAR_ID, QUARTER_CAR_ID, baselines, es, policy_file, residual
 from .benchmark import SEED_BASE, import_sb3
 
 #: Training conditions: a random ISO class among A-D and a random speed in 40-100 km/h per
@@ -169,9 +169,8 @@ def evaluate_model(
         for i in np.flatnonzero(dones & ~finished):
             done_metrics[i] = infos[i]["episode_metrics"]
         finished |= dones
-    keys = ("iso_weighted_heave_rms", "pitch_acc_rms", "tyre_load_ratio_rms", "stroke_peak")
     out = {"mean_return": float(returns.mean())}
-    for key in keys:
+    for key in es.VALIDATION_METRICS:
         values = [m[key] for m in done_metrics if key in m]
         if values:
             out[key] = float(np.mean(values))
@@ -546,8 +545,6 @@ def _train_cmaes(
     parser: argparse.ArgumentParser,
 ) -> int:
     """``--algo cmaes``: :func:`suspension_gym.es.search`, then the policy.npz and the record."""
-    from . import es
-
     try:
         cma = es.import_cma()
     except ImportError as error:
@@ -576,7 +573,7 @@ def _train_cmaes(
     eval_seeds = list(range(EVAL_SEED, EVAL_SEED + args.eval_episodes))
     if residual_spec is not None:
         rollouts = es.Rollouts(args.env_id, env_kwargs, len(eval_seeds), args.num_threads, residual_spec)
-        law_evaluation = es._summary(rollouts.run(lambda obs: np.zeros((len(obs), rollouts.action_dim)), eval_seeds))
+        law_evaluation = es.summary(rollouts.run(lambda obs: np.zeros((len(obs), rollouts.action_dim)), eval_seeds))
         rollouts.close()
         log(f"the law alone: mean return {law_evaluation['mean_return']:.1f}")
     result = es.search(
