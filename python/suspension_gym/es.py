@@ -294,7 +294,7 @@ def search(
         if progress is not None:
             progress(steps)
         if eval_every and spent >= next_eval:
-            next_eval += eval_every
+            next_eval = (spent // eval_every + 1) * eval_every
             centre = np.array(strategy.mean)
             result = {"timesteps": spent, "generation": generation, **evaluate(centre)}
             evaluations.append(result)
