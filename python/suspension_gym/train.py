@@ -1,10 +1,13 @@
-"""Train a Stable-Baselines3 agent on the native vector environment.
+"""Train an agent on the native vector environment: Stable-Baselines3 or CMA-ES.
 
 ``python -m suspension_gym.train`` (or ``suspension-gym-train``):
 PPO by default (SAC and TD3 selectable) on :class:`suspension_gym.sb3.SB3VecEnv` with
 observation and reward normalisation (``VecNormalize``), a progress bar, periodic evaluation
-on held-out seeds, and TensorBoard logs when tensorboard is installed. It writes, side by side
-in ``--out``:
+on held-out seeds, and TensorBoard logs when tensorboard is installed. ``--algo cmaes``
+searches the weights of a small network with CMA-ES instead (:mod:`suspension_gym.es`; no
+torch; it writes only the ``policy.npz`` and the record). ``--residual-law NAME`` trains a
+correction of a baseline law's command (:mod:`suspension_gym.residual`), and ``--keep-best``
+keeps the policy of the best evaluation. It writes, side by side in ``--out``:
 
 - ``model.zip``: the SB3 model,
 - ``vecnormalize.pkl``: the observation normalisation statistics,
