@@ -311,3 +311,16 @@ def test_the_throughput_comparison_runs_at_a_tiny_budget():
         [a / b for a, b in zip(result["rates"]["collect"], result["rates"]["datacollector"])]
     )
     assert os.environ["MINARI_DATASETS_PATH"].endswith("minari")  # the temporary root was restored
+
+
+def test_a_residual_agent_on_the_lqg_is_recorded_as_the_benchmark_evaluates_it():
+    """The shipped sensor agent corrects the clipped LQG, whose filter is told where each
+    episode starts even after a partial reset over noisy sensors: every recorded episode's
+    return is the benchmark's for its seed (2 sub-environments, 4 episodes)."""
+    path = next(p for p in benchmark.find_shipped_agents() if "lqg" in p.name)
+    agent = benchmark.load_agent(path)
+    kwargs = {**SHORT, "observation_noise": {"body_velocity": 0.01, "stroke_velocity": 0.01, "wheel_velocity": 0.01}}
+    dataset = datasets.collect(agent, "suspension/residual-v0", HALF_CAR_ID, kwargs, num_episodes=4, num_envs=2)
+    recorded = datasets.episode_metrics(dataset)["episode_return"]
+    expected = benchmark.evaluate(agent, HALF_CAR_ID, kwargs, seeds=datasets.episode_seeds(dataset))["return"]
+    np.testing.assert_allclose(recorded, expected, rtol=1e-9)

@@ -15,6 +15,9 @@ from gymnasium.vector import AutoresetMode
 from suspension_gym import HALF_CAR_ID, QUARTER_CAR_ID, baselines, benchmark, residual
 
 SHORT = {"episode_duration": 0.3, "road_class": "C", "speed_kmh": 70.0}
+#: Noise on the velocities: an episode's first observation is then not all zeros, so a stateful
+#: law cannot detect the start by itself and relies on the wrapper's flags.
+NOISY = {"observation_noise": {"body_velocity": 0.01, "stroke_velocity": 0.01, "wheel_velocity": 0.01}}
 
 
 def _vector(env_id: str, n: int, law: str, mode: AutoresetMode = AutoresetMode.NEXT_STEP, **kwargs):
@@ -29,11 +32,15 @@ def _vector(env_id: str, n: int, law: str, mode: AutoresetMode = AutoresetMode.N
 
 
 def _run(venv, act, steps: int, seed: int = 3):
-    """Observations and rewards over `steps` steps, `act(obs, starts)` choosing the actions."""
+    """Observations and rewards over `steps` steps, `act(obs)` choosing the actions; with
+    DISABLED, the rows that ended are reset with reset_mask before the next step."""
     obs, _ = venv.reset(seed=seed)
     observations, rewards = [obs.copy()], []
+    disabled = AutoresetMode(venv.metadata["autoreset_mode"]) == AutoresetMode.DISABLED
     for _ in range(steps):
-        obs, reward, *_ = venv.step(act(obs))
+        obs, reward, terminated, truncated, _ = venv.step(act(obs))
+        if disabled and (terminated | truncated).any():
+            obs, _ = venv.reset(options={"reset_mask": terminated | truncated})
         observations.append(obs.copy())
         rewards.append(reward.copy())
     return np.array(observations), np.array(rewards)
@@ -41,36 +48,42 @@ def _run(venv, act, steps: int, seed: int = 3):
 
 @pytest.mark.parametrize("env_id", [HALF_CAR_ID, QUARTER_CAR_ID])
 @pytest.mark.parametrize("law", ["clipped_lqr", "clipped_lqg", "skyhook_on_off"])
-@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED])
 def test_a_zero_correction_is_the_law_across_autoresets(env_id, law, mode):
-    # Episodes of 0.3 s: 75 steps cover three episodes and two autoresets per row.
-    n, steps = 3, 75
-    plain = _vector(env_id, n, law, mode)
-    policy = baselines.make(law, plain, gains="tuned" if law != "skyhook_on_off" else "thesis")
-    state = {"pending": np.zeros(n, dtype=bool), "done": np.ones(n, dtype=bool)}
+    """The law run by hand, restarted at each row's true first observation (the steps where a
+    row's episode begins, known from the fixed episode length and the autoreset mode), against
+    the wrapper with zero corrections, over noisy sensors."""
+    # Episodes of 0.3 s (30 steps): 75 steps cover three episodes and two resets per row.
+    n, steps, length = 3, 75, 30
+    gains = "tuned" if law != "skyhook_on_off" else "thesis"
+    plain = _vector(env_id, n, law, mode, **NOISY)
+    policy = baselines.make(law, plain, gains=gains)
+    # The observation after step k (k = 0: the reset's) is an episode's first when k is a
+    # multiple of the episode length, one step later with NEXT_STEP (its reset step).
+    offset = 1 if mode == AutoresetMode.NEXT_STEP else 0
+    first = {0} | {e * (length + offset) for e in range(1, 4)}
+    calls = {"k": 0}
 
     def law_actions(obs):
-        # Tell the law where episodes start, as the wrapper does.
-        actions, _ = policy.predict(obs, episode_start=state["done"])
+        start = calls["k"] in first
+        calls["k"] += 1
+        actions, _ = policy.predict(obs, episode_start=np.full(n, start))
         return actions
 
-    obs, _ = plain.reset(seed=3)
-    expected_obs, expected_rewards = [obs.copy()], []
-    for _ in range(steps):
-        obs, reward, terminated, truncated, _ = plain.step(law_actions(obs))
-        done = terminated | truncated
-        if mode == AutoresetMode.NEXT_STEP:
-            state["done"], state["pending"] = state["pending"], done
-        else:
-            state["done"] = done
-        expected_obs.append(obs.copy())
-        expected_rewards.append(reward.copy())
-    gains = "tuned" if law != "skyhook_on_off" else "thesis"
-    wrapped = residual.VectorResidualAction(_vector(env_id, n, law, mode), law, gains=gains, scale=0.5)
+    expected_obs, expected_rewards = _run(plain, law_actions, steps)
+    wrapped = residual.VectorResidualAction(_vector(env_id, n, law, mode, **NOISY), law, gains=gains, scale=0.5)
     width = wrapped.single_action_space.shape[0]
     got_obs, got_rewards = _run(wrapped, lambda obs: np.zeros((n, width), dtype=np.float32), steps)
-    np.testing.assert_array_equal(got_obs, np.array(expected_obs))
-    np.testing.assert_array_equal(got_rewards, np.array(expected_rewards))
+    np.testing.assert_array_equal(got_obs, expected_obs)
+    np.testing.assert_array_equal(got_rewards, expected_rewards)
+    if law == "clipped_lqg":
+        # Never told, the filter carries its estimate into the next episode (the noisy first
+        # observation hides the start): the comparison above has teeth.
+        unflagged_env = _vector(env_id, n, law, mode, **NOISY)
+        unflagged = baselines.make(law, unflagged_env, gains=gains)
+        _, stale_rewards = _run(unflagged_env, lambda obs: unflagged.predict(obs)[0], steps)
+        assert np.array_equal(stale_rewards[:length], expected_rewards[:length])
+        assert not np.array_equal(stale_rewards[length + offset :], expected_rewards[length + offset :])
 
 
 @pytest.mark.parametrize("scale", [0.25, 1.0, 2.0])
@@ -117,22 +130,42 @@ def test_the_single_env_wrapper_is_the_vector_wrappers_row():
 
 
 def test_the_wrapper_goes_through_the_sb3_adapter_with_partial_resets():
+    """SB3's adapter resets the rows that ended right away (reset_mask): every row's episodes,
+    the later ones included, are those of the wrapper stepped directly, over noisy sensors."""
     pytest.importorskip("stable_baselines3")
     from suspension_gym.sb3 import SB3VecEnv
 
-    n = 3
-    sb3_env = SB3VecEnv(residual.VectorResidualAction(_vector(HALF_CAR_ID, n, "clipped_lqg"), "clipped_lqg"))
+    n, steps = 3, 150
+
+    def episode_returns(step):
+        found = [[] for _ in range(n)]
+        for _ in range(steps):
+            dones, returns = step()
+            for i in np.flatnonzero(dones):
+                found[i].append(returns[i])
+        return found
+
+    sb3_env = SB3VecEnv(residual.VectorResidualAction(_vector(HALF_CAR_ID, n, "clipped_lqg", **NOISY), "clipped_lqg"))
     sb3_env.seed(3)
-    obs = sb3_env.reset()
-    returns, episode = np.zeros(n), []
-    for _ in range(150):
-        obs, rewards, dones, infos = sb3_env.step(np.zeros((n, 2), dtype=np.float32))
-        returns += rewards
-        for i in np.flatnonzero(dones):
-            episode.append(infos[i]["episode_metrics"]["episode_return"])
-    # The same law run directly by the benchmark's evaluation on each row's first episode.
-    direct = benchmark.evaluate("clipped_lqg:tuned", HALF_CAR_ID, SHORT, seeds=[3, 4, 5])
-    np.testing.assert_allclose(sorted(episode[:3]), sorted(direct["return"]), rtol=1e-6)
+    sb3_env.reset()
+
+    def sb3_step():
+        _, _, dones, infos = sb3_env.step(np.zeros((n, 2), dtype=np.float32))
+        return dones, {i: infos[i]["episode_metrics"]["episode_return"] for i in np.flatnonzero(dones)}
+
+    direct_env = residual.VectorResidualAction(_vector(HALF_CAR_ID, n, "clipped_lqg", **NOISY), "clipped_lqg")
+    direct_env.reset(seed=3)
+
+    def direct_step():
+        _, _, terminated, truncated, info = direct_env.step(np.zeros((n, 2), dtype=np.float32))
+        dones = terminated | truncated
+        return dones, {i: info["episode_return"][i] for i in np.flatnonzero(dones)}
+
+    through_sb3, direct = episode_returns(sb3_step), episode_returns(direct_step)
+    assert all(len(row) >= 4 for row in through_sb3)
+    for row_sb3, row_direct in zip(through_sb3, direct, strict=True):
+        k = min(len(row_sb3), len(row_direct))
+        np.testing.assert_allclose(row_sb3[:k], row_direct[:k], rtol=1e-6)
 
 
 @pytest.mark.parametrize(

@@ -198,6 +198,10 @@ def test_training_and_benchmark_seeds_have_one_definition(capsys):
         ["--env-kwarg", "normalize_actions=false"],
         ["--env-kwarg", "speed_kmh"],
         ["--learning-starts", "-1"],
+        ["--algo", "cmaes", "--population", "1"],
+        ["--algo", "cmaes", "--sigma", "0"],
+        ["--algo", "cmaes", "--residual-law", "clipped_lqr", "--env-kwarg", 'reward_weights={"heave": 2.0}'],
+        ["--algo", "cmaes", "--env-kwarg", "speed_kmh=-5"],
     ],
     ids=lambda a: " ".join(a),
 )

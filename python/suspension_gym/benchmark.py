@@ -183,9 +183,10 @@ QUICK_SUITE = Suite(
 #: First seed of the held-out suite (disjoint from training's < 10,000,000, the validation seeds
 #: from 10,000,000, the suite's from 20,000,000 and the tuning's from 30,000,000).
 HELD_OUT_SEED_BASE = 40_000_000
-#: The held-out suite: conditions no training, tuning or suite uses. Speeds between and beyond
-#: the suite's grid (30 and 110 km/h are outside the training range 40-100 too), bumps at speeds
-#: the suite does not drive, seeds of their own.
+#: The held-out suite: seeds nothing else uses, at speeds the suite's grid does not drive (between
+#: and beyond it: 30 and 110 km/h are outside the training and tuning range 40-100 km/h too; 50,
+#: 70 and 90 lie inside that range, which draws a speed per episode), bumps at speeds the suite
+#: does not drive; the classes are the suite's (and training's), A-D.
 HELD_OUT_SUITE = Suite(
     speeds_kmh=(30.0, 50.0, 70.0, 90.0, 110.0),
     bump_speeds_kmh=(50.0, 70.0, 90.0),
@@ -1328,7 +1329,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--held-out",
         action="store_true",
         help="the held-out suite: classes A-D at 30, 50, 70, 90, 110 km/h and bumps at 50, 70, 90 km/h, "
-        f"3 seeds each from {HELD_OUT_SEED_BASE} (conditions and seeds no training, tuning or suite uses)",
+        f"3 seeds each from {HELD_OUT_SEED_BASE} (seeds nothing else uses, speeds off the suite's grid)",
     )
     parser.add_argument(
         "--agent",

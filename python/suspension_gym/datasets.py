@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import inspect
 import json
 import os
 import re
@@ -351,8 +352,13 @@ def _run(policy: Any, venv: Any, num_episodes: int, first_seed: int, writer: _Ep
     ended = 0
     obs, _ = venv.reset(seed=[int(s) for s in seeds])
     observations[:, 0] = obs
+    # A stateful policy (the clipped LQG's filter, alone or under a residual agent) is told
+    # which rows start an episode, when its predict takes `episode_start` (SB3's signature).
+    tells_starts = "episode_start" in inspect.signature(policy.predict).parameters
+    starts = np.ones(n, dtype=np.bool_)
     while ended < num_episodes:
-        action, _ = policy.predict(obs)
+        action, _ = policy.predict(obs, episode_start=starts) if tells_starts else policy.predict(obs)
+        starts = np.zeros(n, dtype=np.bool_)
         action = np.asarray(action, dtype=np.float32).reshape(n, *act_shape)
         obs, reward, terminated, truncated, infos = venv.step(action)
         actions[rows, t] = action
@@ -388,6 +394,7 @@ def _run(policy: Any, venv: Any, num_episodes: int, first_seed: int, writer: _Ep
         obs, _ = venv.reset(seed=[int(s) for s in seeds], options={"reset_mask": done})
         observations[done, 0] = obs[done]
         t[done] = 0
+        starts = done
 
 
 def load(dataset_id: str) -> Any:

@@ -222,6 +222,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _population(text: str) -> int:
+    value = _non_negative_int(text)
+    if value == 1:
+        raise argparse.ArgumentTypeError("must be 0 (CMA-ES's default) or at least 2 (CMA-ES ranks candidates), got 1")
+    return value
+
+
 def _non_negative_int(text: str) -> int:
     try:
         value = int(text)
@@ -283,7 +290,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--buffer-size", type=_positive_int, default=1_000_000, help="SAC/TD3: replay buffer size")
     parser.add_argument(
-        "--population", type=_non_negative_int, default=0, help="cmaes: candidates per generation (0: CMA-ES's 4 + 3 ln(n))"
+        "--population",
+        type=_population,
+        default=0,
+        help="cmaes: candidates per generation, at least 2 (0: CMA-ES's 4 + 3 ln(n))",
     )
     parser.add_argument(
         "--episodes-per-candidate", type=_positive_int, default=32, help="cmaes: episodes each candidate drives per generation"
@@ -495,10 +505,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         for name in ("model.zip", "vecnormalize.pkl", "policy.npz"):
             (best_dir / name).replace(out / name)
-    if best_dir.exists():
-        for leftover in best_dir.iterdir():
-            leftover.unlink()
-        best_dir.rmdir()
+    if args.keep_best and best_dir.exists():
+        for name in ("model.zip", "vecnormalize.pkl", "policy.npz"):
+            (best_dir / name).unlink(missing_ok=True)
+        if not any(best_dir.iterdir()):
+            best_dir.rmdir()
     record = {
         "command": [sys.executable, "-m", "suspension_gym.train", *(argv if argv is not None else sys.argv[1:])],
         "algo": args.algo,
@@ -555,9 +566,10 @@ def _train_cmaes(
     if not args.sigma > 0 or not np.isfinite(args.sigma):
         parser.error(f"argument --sigma: must be a positive number, got {args.sigma}")
     try:
-        gym.make(args.env_id, **env_kwargs).close()
+        probe = es.Rollouts(args.env_id, env_kwargs, 1, 1, residual_spec)  # the env and the law, checked
     except ValueError as error:
-        parser.error(f"argument --env-kwarg: {error}")
+        parser.error(f"argument --env-kwarg or --residual-law: {error}")
+    probe.close()
     out.mkdir(parents=True, exist_ok=True)
     bar = None
     if not args.no_progress:
