@@ -208,6 +208,10 @@ def test_a_residual_agent_trains_loads_and_is_evaluated_through_its_law(env_id, 
     assert len(record["evaluations"]) >= 1 and record["selected"]
     agent = benchmark.load_agent(out)
     assert agent.residual == residual.ResidualSpec("clipped_lqr", "tuned", 0.3)
+    # The policy.npz alone (copied without its record) still knows its law.
+    (tmp_path / "alone").mkdir()
+    (tmp_path / "alone" / "policy.npz").write_bytes((out / "policy.npz").read_bytes())
+    assert benchmark.load_agent(tmp_path / "alone" / "policy.npz").residual == agent.residual
     env = gym.make(env_id, episode_duration=0.5, **agent.env_kwargs_for(env_id))
     obs, _ = env.reset(seed=1)
     with pytest.raises(ValueError, match="residual agent"):

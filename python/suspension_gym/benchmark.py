@@ -293,9 +293,8 @@ class AgentPolicy:
         self.env_kwargs["normalize_actions"] = self.normalize_actions
         #: The law a residual agent corrects (its record's ``residual``), else None: such an
         #: agent's outputs are corrections, and :meth:`bind` makes the policy that acts.
-        self.residual: residual.ResidualSpec | None = (
-            residual.ResidualSpec.from_dict(self.record["residual"]) if self.record.get("residual") else None
-        )
+        recorded_law = self.record.get("residual") or (self._mlp.residual if self._mlp is not None else None)
+        self.residual: residual.ResidualSpec | None = residual.ResidualSpec.from_dict(recorded_law) if recorded_law else None
         self._fitted: dict[str, dict[str, Any]] = {}
 
     def _load_npz(self, path: pathlib.Path) -> None:

@@ -92,8 +92,11 @@ class Network:
                 h = np.tanh(h)
         return np.clip(h, -1.0, 1.0)
 
-    def export(self, theta: np.ndarray, mean: np.ndarray, var: np.ndarray) -> policy_file.MlpPolicy:
-        """The candidate `theta` as a ``policy.npz`` policy (the same outputs)."""
+    def export(
+        self, theta: np.ndarray, mean: np.ndarray, var: np.ndarray, residual_spec: residual.ResidualSpec | None = None
+    ) -> policy_file.MlpPolicy:
+        """The candidate `theta` as a ``policy.npz`` policy (the same outputs), recording the
+        law a residual agent corrects."""
         return policy_file.MlpPolicy(
             layers=tuple((w.copy(), b.copy()) for w, b in self.layers(theta)),
             activation="Tanh" if self.hidden else "Identity",
@@ -105,6 +108,7 @@ class Network:
             action_low=-np.ones(self.action_dim),
             action_high=np.ones(self.action_dim),
             algorithm="CMA-ES",
+            residual=None if residual_spec is None else residual_spec.to_dict(),
         )
 
 
@@ -314,7 +318,7 @@ def search(
     validation.close()
     return SearchResult(
         network=network,
-        policy=network.export(chosen, mean, var),
+        policy=network.export(chosen, mean, var, residual_spec),
         evaluations=evaluations,
         final_evaluation=final,
         selected=selected,

@@ -12,12 +12,16 @@ The arrays:
 - ``obs_mean``, ``obs_var``, ``clip_obs``, ``epsilon``: the observation normalisation
   ``clip((obs - mean) / sqrt(var + epsilon), -clip_obs, clip_obs)`` (identity: zeros, ones,
   inf, 0);
-- ``algorithm``: the algorithm that trained it (informative).
+- ``algorithm``: the algorithm that trained it (informative);
+- ``residual`` (optional): for a residual agent, the law it corrects as the JSON of
+  :meth:`suspension_gym.residual.ResidualSpec.to_dict` (its outputs are then corrections, not
+  actions).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import pathlib
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -52,6 +56,8 @@ class MlpPolicy:
     action_high: np.ndarray
     #: The algorithm that trained it.
     algorithm: str
+    #: A residual agent's law (:meth:`suspension_gym.residual.ResidualSpec.to_dict`), else None.
+    residual: dict[str, Any] | None = None
 
     @property
     def observation_dim(self) -> int:
@@ -92,6 +98,8 @@ def write(path: pathlib.Path | str, policy: MlpPolicy) -> None:
         action_high=np.asarray(policy.action_high, dtype=np.float64),
         algorithm=np.array(policy.algorithm),
     )
+    if policy.residual is not None:
+        arrays["residual"] = np.array(json.dumps(policy.residual, sort_keys=True))
     np.savez(path, **arrays)
 
 
@@ -113,6 +121,7 @@ def read(path: pathlib.Path | str, algorithm: str = "unknown") -> MlpPolicy:
         action_low=arrays["action_low"],
         action_high=arrays["action_high"],
         algorithm=str(arrays["algorithm"]) if "algorithm" in arrays else algorithm,
+        residual=json.loads(str(arrays["residual"])) if "residual" in arrays else None,
     )
 
 

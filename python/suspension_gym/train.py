@@ -112,7 +112,7 @@ def actor_layers(model: Any) -> tuple[list[Any], str, bool]:
     return layers, _activation_name(modules), True
 
 
-def export_policy(model: Any, vecnormalize: Any, path: pathlib.Path) -> None:
+def export_policy(model: Any, vecnormalize: Any, path: pathlib.Path, residual_spec: residual.ResidualSpec | None = None) -> None:
     """Write the deterministic policy of a PPO, A2C, SAC or TD3 model as a ``policy.npz``
     (:mod:`suspension_gym.policy_file`): the observation normalisation (identity when
     `vecnormalize` is None or does not normalise observations), the layers of the actor MLP,
@@ -138,6 +138,7 @@ def export_policy(model: Any, vecnormalize: Any, path: pathlib.Path) -> None:
             action_low=np.asarray(model.action_space.low, dtype=np.float64),
             action_high=np.asarray(model.action_space.high, dtype=np.float64),
             algorithm=type(model).__name__,
+            residual=None if residual_spec is None else residual_spec.to_dict(),
             **normalisation,
         ),
     )
@@ -447,7 +448,7 @@ def main(argv: list[str] | None = None) -> int:
         directory.mkdir(parents=True, exist_ok=True)
         model.save(directory / "model.zip")
         env.save(str(directory / "vecnormalize.pkl"))
-        export_policy(model, env, directory / "policy.npz")
+        export_policy(model, env, directory / "policy.npz", residual_spec)
 
     class Evaluate(BaseCallback):
         def __init__(self) -> None:
