@@ -291,7 +291,7 @@ class AgentPolicy:
         #: observation mode of an agent without a record is found by :meth:`env_kwargs_for`).
         self.env_kwargs = {k: recorded[k] for k in AGENT_ENV_KEYWORDS if k in recorded}
         self.env_kwargs["normalize_actions"] = self.normalize_actions
-        #: The law a residual agent corrects (its record's ``residual``), else None: such an
+        #: The law a residual agent corrects (``residual`` in its record or its policy.npz), else None: such an
         #: agent's outputs are corrections, and :meth:`bind` makes the policy that acts.
         recorded_law = self.record.get("residual") or (self._mlp.residual if self._mlp is not None else None)
         self.residual: residual.ResidualSpec | None = residual.ResidualSpec.from_dict(recorded_law) if recorded_law else None
