@@ -513,31 +513,50 @@ def evaluate(
     if trace:
         venv.unwrapped.set_trace(0)
     obs, _ = venv.reset(seed=seeds)
-    returns = np.zeros(len(seeds))
-    done = np.zeros(len(seeds), dtype=bool)
-    result: dict[str, Any] = {}
     recorded = []
-    while not done.all():
-        actions, _ = policy.predict(obs)
-        if record_actions:
-            step = np.array(actions, dtype=np.float32).reshape(len(seeds), -1)
-            step[done] = np.nan
-            recorded.append(step)
-        obs, rewards, terminated, truncated, info = venv.step(actions)
-        returns += np.where(done, 0.0, rewards)
-        ended = (terminated | truncated) & ~done
-        for key, values in info.items():
-            if not key.startswith("_"):
-                column = result.setdefault(key, np.full(len(seeds), np.nan))
-                column[ended] = values[ended]
-        done |= ended
-    result["return"] = returns
+
+    def record(obs: np.ndarray, actions: Any, done: np.ndarray) -> None:
+        step = np.array(actions, dtype=np.float32).reshape(len(seeds), -1)
+        step[done] = np.nan
+        recorded.append(step)
+
+    result: dict[str, Any] = run_episodes(venv, obs, lambda o: policy.predict(o)[0], record if record_actions else None)
     if trace:
         result["trace"] = venv.unwrapped.take_trace()
     if record_actions:
         result["actions"] = np.stack(recorded, axis=1)
         result["normalize_actions"] = bool(venv.unwrapped.normalize_actions)
     venv.close()
+    return result
+
+
+def run_episodes(
+    venv: Any,
+    obs: np.ndarray,
+    act: Callable[[np.ndarray], Any],
+    on_step: Callable[[np.ndarray, Any, np.ndarray], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Step every row of the vector env `venv`, just reset to the observations `obs`, until each
+    has ended one episode; ``act(obs)`` gives the actions, and ``on_step(obs, actions, done)``
+    sees each step before it is taken (`done`: the rows already ended, whose actions count for
+    nothing). Returns ``{"return": ...}`` and the env's episode infos, one value per row."""
+    rows = len(obs)
+    returns = np.zeros(rows)
+    done = np.zeros(rows, dtype=bool)
+    result: dict[str, np.ndarray] = {}
+    while not done.all():
+        actions = act(obs)
+        if on_step is not None:
+            on_step(obs, actions, done)
+        obs, rewards, terminated, truncated, info = venv.step(actions)
+        returns += np.where(done, 0.0, rewards)
+        ended = (terminated | truncated) & ~done
+        for key, values in info.items():
+            if not key.startswith("_"):
+                column = result.setdefault(key, np.full(rows, np.nan))
+                column[ended] = values[ended]
+        done |= ended
+    result["return"] = returns
     return result
 
 

@@ -24,7 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from . import policy_file, residual
+from . import benchmark, policy_file, residual
 
 #: Inputs beyond this many standard deviations are clipped (as VecNormalize clips).
 CLIP_OBS = 10.0
@@ -147,28 +147,19 @@ class Rollouts:
         obs, _ = self.venv.reset(seed=[int(s) for s in seeds])
         if self.law is not None:
             self.law.reset()
-        returns = np.zeros(self.rows)
-        done = np.zeros(self.rows, dtype=bool)
-        result: dict[str, np.ndarray] = {}
-        while not done.all():
-            if observe is not None:
-                observe(obs[~done])
+
+        def actions(obs: np.ndarray) -> np.ndarray:
             outputs = act(obs)
             if self.law is not None and self.spec is not None:
                 base, _ = self.law.predict(obs)
-                actions = residual.combine(base, outputs, self.spec.scale)
-            else:
-                actions = outputs.astype(np.float32)
-            obs, rewards, terminated, truncated, info = self.venv.step(actions)
-            returns += np.where(done, 0.0, rewards)
-            ended = (terminated | truncated) & ~done
-            for key, values in info.items():
-                if not key.startswith("_"):
-                    column = result.setdefault(key, np.full(self.rows, np.nan))
-                    column[ended] = values[ended]
-            done |= ended
-        result["return"] = returns
-        return result
+                return residual.combine(base, outputs, self.spec.scale)
+            return outputs.astype(np.float32)
+
+        def seen(obs: np.ndarray, _actions: Any, done: np.ndarray) -> None:
+            assert observe is not None
+            observe(obs[~done])
+
+        return benchmark.run_episodes(self.venv, obs, actions, None if observe is None else seen)
 
     def close(self) -> None:
         self.venv.close()
@@ -221,6 +212,8 @@ class SearchResult:
     evaluations: list[dict[str, Any]]
     #: The selected policy's validation result.
     final_evaluation: dict[str, float]
+    #: The initial network's validation result (a residual law alone: its output starts at zero).
+    initial_evaluation: dict[str, float]
     #: "last" or "best evaluation, at <n> timesteps".
     selected: str
     generations: int
@@ -284,8 +277,12 @@ def search(
     def evaluate(theta: np.ndarray) -> dict[str, float]:
         return summary(candidate_returns(validation, network, [theta], eval_seeds, mean, var)[1])
 
+    # The output layer starts at zero: the initial network is the residual law alone.
+    initial = evaluate(theta0)
+    if log is not None and residual_spec is not None:
+        log(f"the law alone: mean return {initial['mean_return']:.1f}")
     evaluations: list[dict[str, Any]] = []
-    best: tuple[float, np.ndarray, int] | None = None
+    best: tuple[dict[str, Any], np.ndarray] | None = None
     spent, generation, next_eval = 0, 0, eval_every
     while spent < timesteps:
         thetas = strategy.ask()
@@ -304,23 +301,22 @@ def search(
             evaluations.append(result)
             if log is not None:
                 log(f"eval at {spent} (generation {generation}): mean return {result['mean_return']:.1f}")
-            if best is None or result["mean_return"] > best[0]:
-                best = (result["mean_return"], centre, spent)
+            if best is None or result["mean_return"] > best[0]["mean_return"]:
+                best = (result, centre)
     rollouts.close()
     last = np.array(strategy.mean)
     final = evaluate(last)
     selected, chosen = "last", last
-    if keep_best and best is not None and best[0] > final["mean_return"]:
-        selected, chosen = f"best evaluation, at {best[2]} timesteps", best[1]
-        final = next(
-            {k: v for k, v in e.items() if k not in ("timesteps", "generation")} for e in evaluations if e["timesteps"] == best[2]
-        )
+    if keep_best and best is not None and best[0]["mean_return"] > final["mean_return"]:
+        selected, chosen = f"best evaluation, at {best[0]['timesteps']} timesteps", best[1]
+        final = {k: v for k, v in best[0].items() if k not in ("timesteps", "generation")}
     validation.close()
     return SearchResult(
         network=network,
         policy=network.export(chosen, mean, var, residual_spec),
         evaluations=evaluations,
         final_evaluation=final,
+        initial_evaluation=initial,
         selected=selected,
         generations=generation,
         timesteps=spent,

@@ -585,13 +585,7 @@ def _train_cmaes(
         print(message, file=sys.stderr, flush=True)
 
     start = time.time()
-    law_evaluation = None
     eval_seeds = list(range(EVAL_SEED, EVAL_SEED + args.eval_episodes))
-    if residual_spec is not None:
-        rollouts = es.Rollouts(args.env_id, env_kwargs, len(eval_seeds), args.num_threads, residual_spec)
-        law_evaluation = es.summary(rollouts.run(lambda obs: np.zeros((len(obs), rollouts.action_dim)), eval_seeds))
-        rollouts.close()
-        log(f"the law alone: mean return {law_evaluation['mean_return']:.1f}")
     result = es.search(
         args.env_id,
         env_kwargs,
@@ -638,7 +632,7 @@ def _train_cmaes(
         "final_evaluation": result.final_evaluation,
         "selected": result.selected,
         "residual": None if residual_spec is None else residual_spec.to_dict(),
-        "law_evaluation": law_evaluation,
+        "law_evaluation": None if residual_spec is None else result.initial_evaluation,
         "warnings": [],
     }
     (out / "training_record.json").write_text(json.dumps(record, indent=2) + "\n")
