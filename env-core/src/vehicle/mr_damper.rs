@@ -1,0 +1,392 @@
+//! The magnetorheological (MR) damper: the modified Bouc-Wen model of Spencer et al. (1997).
+//!
+//! B. F. Spencer Jr., S. J. Dyke, M. K. Sain and J. D. Carlson, "Phenomenological model for
+//! magnetorheological dampers", Journal of Engineering Mechanics 123(3), 230-238, 1997 (the model
+//! the thesis' ref. to Zhang et al. uses on a 7-DOF car). With `x` the damper's extension (here
+//! the stroke, positive in extension) and `F` the force it exerts against it (positive in
+//! extension, the sign of `F_d = c V_rel`):
+//!
+//! ```text
+//! F  = c1 y' + k1 (x - x0)                                       (force)
+//! z' = -gamma |x' - y'| z |z|^(n-1) - beta (x' - y') |z|^n + A (x' - y')   (Bouc-Wen hysteresis)
+//! y' = (alpha z + c0 x' + k0 (x - y)) / (c0 + c1)                (internal displacement)
+//! alpha = alpha_a + alpha_b u,  c1 = c1a + c1b u,  c0 = c0a + c0b u   (the fluid's field)
+//! u' = -eta (u - v)                                              (the coil's current driver)
+//! ```
+//!
+//! with `v` the command voltage (0 to 2.25 V in their tests) and the parameters they identified
+//! on their prototype damper ([`MrDamper::spencer_1997`]). Deliberate differences:
+//! - The accumulator's preload `k1 x0` is left out (x0 = 0): in the car the static load is
+//!   carried by the spring, and displacements are measured from static equilibrium.
+//! - The driver's lag `u' = -eta (u - v)` is the environment's `damper_tau` (the first-order lag
+//!   every damper model has), by default `1 / eta` for this model.
+//! - `force_scale` scales every force parameter (c0, c1, k0, k1, alpha), to size the damper to a
+//!   vehicle; 1 is the published damper.
+//!
+//! Numerical scheme, per physics step of length `h` under the step's mean voltage `u`:
+//! - During the RK4 stages the hysteretic states `y`, `z` are held at their values at the start
+//!   of the step, so the force is affine in the stroke velocity: `F = c_eff V_rel + F_h`, with
+//!   `c_eff = c0 c1 / (c0 + c1)` and `F_h = c1 / (c0 + c1) (alpha z + k0 (x - y)) + k1 x` (the
+//!   force equation with y' substituted), `x` the stroke at the start of the step.
+//! - After the step, `y` and `z` advance over it with the stroke moving linearly between its
+//!   values at the start and the end, in [`MrDamper::SUBSTEPS`] sub-steps: `x' - y'` from the
+//!   internal displacement's equation, then `z` by the exact solution of the Bouc-Wen equation
+//!   (n = 2, gamma = beta) over the sub-step's relative displacement. That equation is stiff
+//!   (its rate reaches 5e4 1/s at 1 m/s), far beyond what an explicit step of 1 ms can follow;
+//!   its exact solution is unconditionally stable and keeps |z| within its saturation.
+
+use crate::error::{Error, Result};
+use crate::real::Real;
+
+/// The constants of the modified Bouc-Wen MR damper (SI units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MrDamper {
+    /// Viscous coefficient above yield at 0 V (N*s/m), and its growth per volt (N*s/(m*V)).
+    pub c0a: f64,
+    pub c0b: f64,
+    /// Viscous coefficient of the low-velocity roll-off at 0 V (N*s/m), and per volt.
+    pub c1a: f64,
+    pub c1b: f64,
+    /// Stiffness in series with the hysteresis (N/m).
+    pub k0: f64,
+    /// Accumulator stiffness (N/m).
+    pub k1: f64,
+    /// Hysteretic force per unit z at 0 V (N/m), and its growth per volt (N/(m*V)).
+    pub alpha_a: f64,
+    pub alpha_b: f64,
+    /// Bouc-Wen shape: gamma = beta (1/m^2) and A (dimensionless), n = 2.
+    pub gamma: f64,
+    pub a: f64,
+    /// The highest command voltage (V).
+    pub voltage_max: f64,
+    /// The factor every force parameter was scaled by (1: the published damper).
+    pub force_scale: f64,
+}
+
+/// The hysteretic state of a model's `W` MR dampers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MrState<T, const W: usize> {
+    /// Bouc-Wen hysteresis variable z per damper (m).
+    pub hysteresis: [T; W],
+    /// Internal displacement y per damper (m), from static equilibrium.
+    pub internal_displacement: [T; W],
+}
+
+impl<T: Real, const W: usize> MrState<T, W> {
+    /// At rest with the strokes `stroke` (m): no hysteresis, the internal spring k0 relaxed.
+    pub fn at_rest(stroke: &[T; W]) -> Self {
+        Self {
+            hysteresis: [T::splat(0.0); W],
+            internal_displacement: *stroke,
+        }
+    }
+}
+
+/// The time constant of Spencer et al.'s current driver, 1/eta with eta = 190 1/s (s): the
+/// default `damper_tau` of the MR damper.
+pub const SPENCER_DRIVER_TAU: f64 = 1.0 / 190.0;
+
+impl MrDamper {
+    /// Sub-steps of the hysteretic states per physics step.
+    pub const SUBSTEPS: usize = 4;
+
+    /// The parameters Spencer et al. (1997) identified on their prototype damper (given there
+    /// in N, cm, s and V, here in SI), every force parameter times `force_scale`:
+    /// c0a = 21.0 N s/cm, c0b = 3.50 N s/(cm V), k0 = 46.9 N/cm, c1a = 283 N s/cm,
+    /// c1b = 2.95 N s/(cm V), k1 = 5.00 N/cm, alpha_a = 140 N/cm, alpha_b = 695 N/(cm V),
+    /// gamma = beta = 363 1/cm^2, A = 301, n = 2, eta = 190 1/s, over 0 to 2.25 V.
+    pub fn spencer_1997(force_scale: f64) -> Result<Self> {
+        if !(force_scale.is_finite() && force_scale > 0.0) {
+            return Err(Error::invalid(
+                "mr_force_scale",
+                format!("must be a finite number > 0, got {force_scale}"),
+            ));
+        }
+        let s = force_scale;
+        Ok(Self {
+            c0a: 2_100.0 * s,
+            c0b: 350.0 * s,
+            c1a: 28_300.0 * s,
+            c1b: 295.0 * s,
+            k0: 4_690.0 * s,
+            k1: 500.0 * s,
+            alpha_a: 14_000.0 * s,
+            alpha_b: 69_500.0 * s,
+            gamma: 3.63e6,
+            a: 301.0,
+            voltage_max: 2.25,
+            force_scale,
+        })
+    }
+
+    /// The saturation of z, sqrt(A / (gamma + beta)) (m).
+    #[inline(always)]
+    pub fn saturation(&self) -> f64 {
+        (self.a / (2.0 * self.gamma)).sqrt()
+    }
+
+    /// The voltage-dependent parameters at voltage `u` (V): (c0, c1, alpha).
+    #[inline(always)]
+    fn field<T: Real>(&self, u: T) -> (T, T, T) {
+        (
+            u * self.c0b + self.c0a,
+            u * self.c1b + self.c1a,
+            u * self.alpha_b + self.alpha_a,
+        )
+    }
+
+    /// The force's terms over a physics step at voltage `u` (V) from the state at its start,
+    /// with the stroke `stroke` (m) there: the viscous coefficient `c_eff` (N*s/m) and the
+    /// held force `F_h` (N), so that `F = c_eff V_rel + F_h` (the force equation with y'
+    /// substituted, see the module's documentation).
+    #[inline(always)]
+    pub fn force_terms<T: Real>(&self, u: T, hysteresis: T, internal: T, stroke: T) -> (T, T) {
+        let (c0, c1, alpha) = self.field(u);
+        let share = c1 / (c0 + c1);
+        let viscous = c0 * share;
+        let held = share * (alpha * hysteresis + (stroke - internal) * self.k0) + stroke * self.k1;
+        (viscous, held)
+    }
+
+    /// The force (N) at voltage `u` (V), stroke `stroke` (m) and stroke velocity `velocity`
+    /// (m/s) in the state (`hysteresis`, `internal`).
+    #[inline(always)]
+    pub fn force<T: Real>(&self, u: T, hysteresis: T, internal: T, stroke: T, velocity: T) -> T {
+        let (viscous, held) = self.force_terms(u, hysteresis, internal, stroke);
+        viscous * velocity + held
+    }
+
+    /// Advance the hysteretic state of one damper over a physics step of `dt` seconds at
+    /// voltage `u` (V), the stroke moving linearly from `stroke_start` to `stroke_end` (m).
+    #[inline(always)]
+    pub fn advance<T: Real>(
+        &self,
+        u: T,
+        hysteresis: &mut T,
+        internal: &mut T,
+        stroke_start: T,
+        stroke_end: T,
+        dt: f64,
+    ) {
+        let (c0, c1, alpha) = self.field(u);
+        let inv_total = T::splat(1.0) / (c0 + c1);
+        let h = dt / Self::SUBSTEPS as f64;
+        let velocity = (stroke_end - stroke_start) * (1.0 / dt);
+        let mut z = *hysteresis;
+        let mut y = *internal;
+        for k in 0..Self::SUBSTEPS {
+            let x = stroke_start + velocity * (k as f64 * h);
+            // x' - y' = (c1 x' - alpha z - k0 (x - y)) / (c0 + c1), from the internal
+            // displacement's equation.
+            let relative = (c1 * velocity - alpha * z - (x - y) * self.k0) * inv_total;
+            z = self.hysteresis_after(z, relative * h);
+            y += (velocity - relative) * h;
+        }
+        *hysteresis = z;
+        *internal = y;
+    }
+
+    /// z after a relative displacement `ds` (m) from `z`: the exact solution of the Bouc-Wen
+    /// equation with n = 2 and gamma = beta, dz/ds = A - gamma z|z| sgn(ds) - beta z^2. Moving
+    /// away from saturation (z ds < 0) it is dz/ds = A, a straight line, until z crosses zero;
+    /// towards it (z ds >= 0), dz/ds = A - 2 gamma z^2, whose solution is
+    /// z = z_s tanh(artanh(z0 / z_s) + sqrt(2 gamma A) s), here by tanh's addition theorem
+    /// (tanh to within 4e-4 by its [5/4] Pade approximant, clamped at 1).
+    #[inline(always)]
+    fn hysteresis_after<T: Real>(&self, z: T, ds: T) -> T {
+        let zero = T::splat(0.0);
+        let one = T::splat(1.0);
+        let saturation = self.saturation();
+        // Mirror so that the motion is in +s: w = sgn(ds) z, distance d = |ds|.
+        let negative = ds.lt(zero);
+        let w = T::select(negative, -z, z);
+        let d = ds.abs();
+        // The straight part, while w < 0.
+        let to_zero = (-w).max(zero) * (1.0 / self.a);
+        let straight = d.min(to_zero);
+        let w = w + straight * self.a;
+        let rest = d - straight;
+        // The saturating part, over the rest.
+        let x = rest * (2.0 * self.gamma * self.a).sqrt();
+        let x2 = x * x;
+        let x4 = x2 * x2;
+        let t = (x * (x2 * 105.0 + x4 + 945.0) / (x2 * 420.0 + x4 * 15.0 + 945.0)).min(one);
+        let r0 = w * (1.0 / saturation);
+        let r = (r0 + t) / (r0 * t + 1.0);
+        let w = r * saturation;
+        T::select(negative, -w, w)
+    }
+
+    /// The command voltage (V) that makes the damper act with coefficient `c` (N*s/m) at stroke
+    /// velocity `stroke_velocity` (m/s), i.e. exert c |V_rel|: the inverse of the model's
+    /// post-yield (Bingham) asymptote |F| = alpha(v) z_s + c0(v) |V_rel|, which is affine in the
+    /// voltage, clamped to [0, voltage_max]. At 0 V the damper already exerts
+    /// alpha_a z_s + c0a |V_rel|: a smaller wanted force gives 0 V.
+    pub fn voltage_for(&self, c: f64, stroke_velocity: f64) -> f64 {
+        let speed = stroke_velocity.abs();
+        let saturation = self.saturation();
+        let at_zero = self.alpha_a * saturation + self.c0a * speed;
+        let per_volt = self.alpha_b * saturation + self.c0b * speed;
+        ((c * speed - at_zero) / per_volt).clamp(0.0, self.voltage_max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Spencer et al.'s equations as they are written, integrated by classical RK4 with a
+    /// step of 1 us (independent of the scheme above).
+    fn reference_force(
+        damper: &MrDamper,
+        u: f64,
+        stroke: impl Fn(f64) -> (f64, f64),
+        times: &[f64],
+    ) -> Vec<f64> {
+        let h = 1e-6;
+        let (c0, c1, alpha) = (
+            damper.c0a + damper.c0b * u,
+            damper.c1a + damper.c1b * u,
+            damper.alpha_a + damper.alpha_b * u,
+        );
+        let (gamma, beta, a, k0, k1) = (damper.gamma, damper.gamma, damper.a, damper.k0, damper.k1);
+        let rate = |t: f64, y: f64, z: f64| -> (f64, f64) {
+            let (x, v) = stroke(t);
+            let dy = (alpha * z + c0 * v + k0 * (x - y)) / (c0 + c1);
+            let rel = v - dy;
+            let dz = -gamma * rel.abs() * z * z.abs() - beta * rel * z * z + a * rel;
+            (dy, dz)
+        };
+        let (mut t, mut y, mut z) = (0.0, stroke(0.0).0, 0.0);
+        let mut forces = Vec::new();
+        for &target in times {
+            while t < target - 0.5 * h {
+                let (a1, b1) = rate(t, y, z);
+                let (a2, b2) = rate(t + h / 2.0, y + h / 2.0 * a1, z + h / 2.0 * b1);
+                let (a3, b3) = rate(t + h / 2.0, y + h / 2.0 * a2, z + h / 2.0 * b2);
+                let (a4, b4) = rate(t + h, y + h * a3, z + h * b3);
+                y += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+                z += h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4);
+                t += h;
+            }
+            let (x, _) = stroke(t);
+            let (dy, _) = rate(t, y, z);
+            forces.push(c1 * dy + k1 * x);
+        }
+        forces
+    }
+
+    /// The scheme of the engine: the force at the start of each physics step of `dt` from the
+    /// held states, then the states advanced over the step.
+    fn scheme_force(
+        damper: &MrDamper,
+        u: f64,
+        stroke: impl Fn(f64) -> (f64, f64),
+        dt: f64,
+        steps: usize,
+    ) -> Vec<f64> {
+        let mut state = MrState::<f64, 1>::at_rest(&[stroke(0.0).0]);
+        let mut forces = Vec::new();
+        for k in 0..steps {
+            let t = k as f64 * dt;
+            let (x, v) = stroke(t);
+            let (z, y) = (&mut state.hysteresis[0], &mut state.internal_displacement[0]);
+            forces.push(damper.force(u, *z, *y, x, v));
+            damper.advance(u, z, y, x, stroke(t + dt).0, dt);
+        }
+        forces
+    }
+
+    /// Spencer et al.'s test: a 2.5 Hz sinusoid of 1.5 cm amplitude at constant voltages
+    /// 0, 0.75, 1.5 and 2.25 V (their force-time, force-displacement and force-velocity
+    /// figures). The engine's scheme at its physics step (1 ms) follows the fine reference
+    /// solution of the published equations over the third cycle to 1 % of the peak force (it
+    /// is within 0.3-0.6 %).
+    #[test]
+    fn the_scheme_follows_the_published_equations_on_spencers_test() {
+        let damper = MrDamper::spencer_1997(1.0).unwrap();
+        let omega = 2.0 * std::f64::consts::PI * 2.5;
+        let amplitude = 0.015;
+        let stroke = |t: f64| (amplitude * (omega * t).sin(), amplitude * omega * (omega * t).cos());
+        let dt = 1e-3;
+        let steps = 1200;
+        for u in [0.0, 0.75, 1.5, 2.25] {
+            let times: Vec<f64> = (0..steps).map(|k| k as f64 * dt).collect();
+            let reference = reference_force(&damper, u, stroke, &times);
+            let ours = scheme_force(&damper, u, stroke, dt, steps);
+            let cycle = 800..1200;
+            let peak = reference[cycle.clone()].iter().fold(0.0f64, |m, f| m.max(f.abs()));
+            let worst = cycle
+                .map(|k| (ours[k] - reference[k]).abs())
+                .fold(0.0f64, f64::max);
+            assert!(worst < 0.01 * peak, "{u} V: error {worst} N of peak {peak} N");
+        }
+    }
+
+    /// The loops' shape on the same test: the peak force grows with the voltage (0.55 kN at
+    /// 0 V to 1.62 kN at 2.25 V for the published damper), and the force is hysteretic: at the
+    /// same velocity (half the peak, upward) it is lower while the stroke accelerates (x < 0)
+    /// than while it decelerates (x > 0), by more than 5 % of the peak at every voltage.
+    #[test]
+    fn the_loops_have_the_published_shape() {
+        let damper = MrDamper::spencer_1997(1.0).unwrap();
+        let omega = 2.0 * std::f64::consts::PI * 2.5;
+        let amplitude = 0.015;
+        let stroke = |t: f64| (amplitude * (omega * t).sin(), amplitude * omega * (omega * t).cos());
+        let dt = 1e-4;
+        // A period is 4000 steps; the third starts at step 8000 (omega t = 0).
+        let sixth = 4000 / 6;
+        let mut peaks = Vec::new();
+        for u in [0.0, 0.75, 1.5, 2.25] {
+            let forces = scheme_force(&damper, u, stroke, dt, 12_000);
+            let peak = forces[8_000..].iter().fold(0.0f64, |m, f| m.max(f.abs()));
+            // omega t = -60 and +60 degrees: the same velocity, half the peak.
+            let accelerating = forces[12_000 - sixth];
+            let decelerating = forces[8_000 + sixth];
+            assert!(decelerating - accelerating > 0.05 * peak, "{u} V: {accelerating} {decelerating}");
+            peaks.push(peak);
+        }
+        assert!(peaks.windows(2).all(|p| p[1] > p[0]), "{peaks:?}");
+        assert!((peaks[0] - 550.6).abs() < 5.0 && (peaks[3] - 1619.7).abs() < 15.0, "{peaks:?}");
+    }
+
+    #[test]
+    fn hysteresis_stays_within_saturation_and_matches_the_closed_form() {
+        let damper = MrDamper::spencer_1997(1.0).unwrap();
+        let zs = damper.saturation();
+        // From rest, a long push saturates at z_s; a long pull at -z_s.
+        assert!((damper.hysteresis_after(0.0f64, 1.0) - zs).abs() < 1e-12);
+        assert!((damper.hysteresis_after(0.0f64, -1.0) + zs).abs() < 1e-12);
+        // Unloading is linear with slope A until zero.
+        let z = damper.hysteresis_after(zs, -1e-6);
+        assert!((z - (zs - damper.a * 1e-6)).abs() < 1e-15);
+        // Loading from zero: z_s tanh(sqrt(2 gamma A) s), within the approximant's error.
+        for s in [1e-5, 3e-5, 1e-4, 3e-4] {
+            let exact = zs * ((2.0 * damper.gamma * damper.a).sqrt() * s).tanh();
+            assert!((damper.hysteresis_after(0.0f64, s) - exact).abs() < 4e-4 * zs, "{s}");
+        }
+        // Zero displacement leaves it unchanged.
+        assert_eq!(damper.hysteresis_after(0.3 * zs, 0.0), 0.3 * zs);
+    }
+
+    #[test]
+    fn the_inverse_hits_the_asymptote_and_saturates() {
+        let damper = MrDamper::spencer_1997(1.0).unwrap();
+        let zs = damper.saturation();
+        let v = 0.3;
+        let u = 1.0;
+        let force = (damper.alpha_a + damper.alpha_b * u) * zs + (damper.c0a + damper.c0b * u) * v;
+        assert!((damper.voltage_for(force / v, v) - u).abs() < 1e-12);
+        assert!((damper.voltage_for(force / v, -v) - u).abs() < 1e-12);
+        assert_eq!(damper.voltage_for(0.0, v), 0.0);
+        assert_eq!(damper.voltage_for(1e9, v), damper.voltage_max);
+    }
+
+    #[test]
+    fn a_bad_scale_is_refused_by_name() {
+        assert_eq!(
+            MrDamper::spencer_1997(0.0).unwrap_err().name,
+            "mr_force_scale"
+        );
+    }
+}
