@@ -12,7 +12,7 @@
 use crate::control::{Controller, Law};
 use crate::error::{Error, Result};
 use crate::road::{Bump, BumpSide, Iso8608, RoadSpec, SpectralWeighting, TrackCoherence, Tracks};
-use crate::vehicle::{ModelKind, ModelOptions, VehicleParams};
+use crate::vehicle::{ModelKind, ModelOptions, MrDamper, SPENCER_DRIVER_TAU, VehicleParams};
 
 /// A keyword argument's value.
 #[derive(Clone, Debug, PartialEq)]
@@ -147,18 +147,25 @@ pub const MODEL_KEYWORDS: &[Keyword] = &[
     keyword(
         "damper_tau",
         "0",
-        "time constant of the damper's first-order lag (s); 0: ideal",
+        "time constant of the damper's first-order lag (s); 0: ideal (default 0, and for \
+         damper_model=\"mr\" Spencer et al.'s current driver, 1/190 s)",
     ),
     keyword(
         "damper_model",
         "\"linear\"",
-        "\"linear\" (F = c V_rel) or \"asymmetric\" (c in rebound, compression_ratio * c in \
-         compression; the action is the rebound coefficient)",
+        "\"linear\" (F = c V_rel), \"asymmetric\" (c in rebound, compression_ratio * c in \
+         compression; the action is the rebound coefficient) or \"mr\" (the magnetorheological \
+         damper of Spencer et al. 1997, modified Bouc-Wen; the action is its voltage, 0-2.25 V)",
     ),
     keyword(
         "compression_ratio",
         "0.5",
         "damper_model=\"asymmetric\": the compression coefficient over the rebound one",
+    ),
+    keyword(
+        "mr_force_scale",
+        "1",
+        "damper_model=\"mr\": factor on every force parameter of the published MR damper",
     ),
 ];
 /// The road kind.
@@ -524,23 +531,33 @@ pub fn vehicle_params(kw: &mut Kwargs, model: ModelKind) -> Result<VehicleParams
     VehicleParams::preset(&preset, model)?.with_overrides(&overrides)
 }
 
-/// Parse the model options (`tire_liftoff`, `travel_limit`, `bump_stop_stiffness`).
+/// Parse the model options (`tire_liftoff`, `travel_limit`, `bump_stop_stiffness`,
+/// `damper_model` with `compression_ratio` or `mr_force_scale`).
 pub fn model_options(kw: &mut Kwargs, tire_liftoff_default: bool) -> Result<ModelOptions> {
     let defaults = ModelOptions::default();
     let ratio = kw.f64("compression_ratio")?;
-    let compression_ratio = match (kw.str_or("damper_model", "linear")?.as_str(), ratio) {
-        ("linear", None) => 1.0,
-        ("linear", Some(_)) => {
-            return Err(Error::invalid(
-                "compression_ratio",
-                "applies to damper_model=\"asymmetric\" only",
-            ));
-        }
-        ("asymmetric", ratio) => ratio.unwrap_or(DEFAULT_COMPRESSION_RATIO),
-        (other, _) => {
+    let scale = kw.f64("mr_force_scale")?;
+    let model = kw.str_or("damper_model", "linear")?;
+    let only_for = |name: &str, model: &str| {
+        Err(Error::invalid(
+            name,
+            format!("applies to damper_model=\"{model}\" only"),
+        ))
+    };
+    if ratio.is_some() && model != "asymmetric" {
+        return only_for("compression_ratio", "asymmetric");
+    }
+    if scale.is_some() && model != "mr" {
+        return only_for("mr_force_scale", "mr");
+    }
+    let (compression_ratio, mr) = match model.as_str() {
+        "linear" => (1.0, None),
+        "asymmetric" => (ratio.unwrap_or(DEFAULT_COMPRESSION_RATIO), None),
+        "mr" => (1.0, Some(MrDamper::spencer_1997(scale.unwrap_or(1.0))?)),
+        other => {
             return Err(Error::invalid(
                 "damper_model",
-                format!("must be \"linear\" or \"asymmetric\", got {other:?}"),
+                format!("must be \"linear\", \"asymmetric\" or \"mr\", got {other:?}"),
             ));
         }
     };
@@ -549,9 +566,21 @@ pub fn model_options(kw: &mut Kwargs, tire_liftoff_default: bool) -> Result<Mode
         travel_limit: kw.f64_or("travel_limit", defaults.travel_limit)?,
         bump_stop_stiffness: kw.f64_or("bump_stop_stiffness", defaults.bump_stop_stiffness)?,
         compression_ratio,
+        mr,
     };
     options.validate()?;
     Ok(options)
+}
+
+/// Parse `damper_tau` (s): 0 (an ideal damper) by default, and for the MR damper the time
+/// constant of Spencer et al.'s current driver ([`SPENCER_DRIVER_TAU`]).
+pub fn damper_tau(kw: &mut Kwargs, options: &ModelOptions) -> Result<f64> {
+    let default = if options.mr.is_some() {
+        SPENCER_DRIVER_TAU
+    } else {
+        0.0
+    };
+    kw.f64_or("damper_tau", default)
 }
 
 /// The asymmetric damper's compression-to-rebound ratio by default: passenger-car dampers are

@@ -10,7 +10,9 @@ use crate::keywords::{
 };
 use crate::metrics::{Accumulator, MetricConstants, WkFilter, settling_time, transmissibility};
 use crate::road::{RoadGenerator, RoadSpec, WheelTracks};
-use crate::vehicle::{Damper, ModelKind, ModelOptions, ModelVisitor, Vehicle, VehicleParams};
+use crate::vehicle::{
+    Damper, ModelKind, ModelOptions, ModelVisitor, MrState, Outputs, Vehicle, VehicleParams,
+};
 
 /// Everything that defines a simulation.
 #[derive(Clone, Debug)]
@@ -60,7 +62,7 @@ impl SimulationConfig {
                 format!("must be at least {MIN_STEP} s, got {dt}"),
             ));
         }
-        let damper_tau = kw.f64_or("damper_tau", 0.0)?;
+        let damper_tau = crate::keywords::damper_tau(&mut kw, &options)?;
         let controller = controller(&mut kw, "passive", model)?;
         kw.finish()?;
         Ok(SimulationConfig {
@@ -105,7 +107,7 @@ pub struct SimulationResult {
     pub deflection: Vec<f64>,
     /// Stroke velocity (m/s).
     pub stroke_velocity: Vec<f64>,
-    /// Damping coefficient in effect (N*s/m).
+    /// Damping coefficient in effect (N*s/m); for the MR damper its viscous coefficient.
     pub damping: Vec<f64>,
     /// Damper force (N).
     pub damper_force: Vec<f64>,
@@ -158,9 +160,10 @@ fn run<const W: usize, const S: usize>(
     let steps = steps as usize;
     let constants = DamperConstants::of_vehicle(&config.params);
     let constants: [DamperConstants; W] = std::array::from_fn(|w| constants[w]);
+    // The commands' range: the coefficients, or the MR damper's voltage.
     let damper = Damper::<W>::new(
-        std::array::from_fn(|w| constants[w].c_min),
-        std::array::from_fn(|w| constants[w].c_max),
+        std::array::from_fn(|w| car.command_range(w).0),
+        std::array::from_fn(|w| car.command_range(w).1),
         config.damper_tau,
         dt,
     )?;
@@ -215,6 +218,7 @@ fn run<const W: usize, const S: usize>(
     let mut state = car.equilibrium_on(&road_at(0.0));
     let mut body_acc_sensor = [0.0; W];
     let mut coefficient = [0.0; W];
+    let mut mr_state = MrState::at_rest(&car.kinematics(&state).stroke);
     for k in 0..samples {
         let t = k as f64 * dt;
         let kin = car.kinematics(&state);
@@ -238,7 +242,27 @@ fn run<const W: usize, const S: usize>(
             coefficient = command;
         }
         let held = damper.respond(&mut coefficient, &command);
-        let (k1, out) = car.eval(&state, &held, &road0);
+        // The MR damper's force over the step: its viscous coefficient and held force, from
+        // the voltage held; the other dampers' coefficient as it is.
+        let (viscous, mr_held) = match &car.options.mr {
+            Some(mr) => {
+                let terms: [(f64, f64); W] = std::array::from_fn(|w| {
+                    mr.force_terms(
+                        held[w],
+                        mr_state.hysteresis[w],
+                        mr_state.internal_displacement[w],
+                        kin.stroke[w],
+                    )
+                });
+                (terms.map(|t| t.0), Some(terms.map(|t| t.1)))
+            }
+            None => (held, None),
+        };
+        let mut out = Outputs::zeroed();
+        let k1 = match &mr_held {
+            Some(h) => car.eval_into_hysteretic(&state, &viscous, h, &road0, &mut out),
+            None => car.eval_into(&state, &held, &road0, &mut out),
+        };
         accumulator.push(
             &metric_constants,
             &out,
@@ -259,7 +283,7 @@ fn run<const W: usize, const S: usize>(
             r.body_acc.push(out.body_acc[w]);
             r.deflection.push(out.kinematics.stroke[w]);
             r.stroke_velocity.push(out.kinematics.stroke_velocity[w]);
-            r.damping.push(held[w]);
+            r.damping.push(viscous[w]);
             r.damper_force.push(out.damper_force[w]);
             r.tire_force.push(out.tire_force[w]);
             r.road.push(road0[w]);
@@ -276,9 +300,25 @@ fn run<const W: usize, const S: usize>(
                         StageTime::Mid => t + 0.5 * dt,
                         StageTime::End => t + dt,
                     };
-                    car.derivative(s, &held, &road_at(tt))
+                    match &mr_held {
+                        Some(h) => car.derivative_hysteretic(s, &viscous, h, &road_at(tt)),
+                        None => car.derivative(s, &held, &road_at(tt)),
+                    }
                 },
             );
+            if let Some(mr) = &car.options.mr {
+                let end = car.kinematics(&state).stroke;
+                for w in 0..W {
+                    mr.advance(
+                        held[w],
+                        &mut mr_state.hysteresis[w],
+                        &mut mr_state.internal_displacement[w],
+                        kin.stroke[w],
+                        end[w],
+                        dt,
+                    );
+                }
+            }
             if !state.iter().all(|x| x.is_finite()) {
                 return Err(Error::invalid(
                     "dt",

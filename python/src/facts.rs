@@ -111,7 +111,12 @@ pub struct EnvFacts {
     pub c_min: Vec<f64>,
     /// c_max per damper (N*s/m), front first.
     pub c_max: Vec<f64>,
-    /// Whether actions are in [-1, 1] (else N*s/m).
+    /// The lowest command per damper, the action's bound: c_min (N*s/m), or 0 V for the MR
+    /// damper.
+    pub command_min: Vec<f64>,
+    /// The highest command per damper: c_max (N*s/m), or the MR damper's highest voltage (V).
+    pub command_max: Vec<f64>,
+    /// Whether actions are in [-1, 1] (else the command's unit).
     pub normalize_actions: bool,
     /// "next_step", "same_step" or "disabled".
     pub autoreset_mode: &'static str,
@@ -125,6 +130,12 @@ pub struct EnvFacts {
     pub travel_limit: f64,
     /// The damper's compression coefficient over its rebound one (1: the linear damper).
     pub compression_ratio: f64,
+    /// "linear", "asymmetric" or "mr".
+    pub damper_model: &'static str,
+    /// The MR damper's force scale (None for the other dampers).
+    pub mr_force_scale: Option<f64>,
+    /// The damper's lag time constant (s).
+    pub damper_tau: f64,
     /// The vehicle parameters (SI units).
     pub params: Py<PyDict>,
     /// The reward weights.
@@ -150,6 +161,12 @@ impl EnvFacts {
             info_is_count: config.info_is_count(),
             c_min: axles.iter().map(|a| a.c_min).collect(),
             c_max: axles.iter().map(|a| a.c_max).collect(),
+            command_min: (0..model.n_wheels())
+                .map(|w| config.options.command_range(p, w).0)
+                .collect(),
+            command_max: (0..model.n_wheels())
+                .map(|w| config.options.command_range(p, w).1)
+                .collect(),
             normalize_actions: config.normalize_actions,
             autoreset_mode: match config.autoreset {
                 AutoresetMode::NextStep => "next_step",
@@ -161,6 +178,9 @@ impl EnvFacts {
             physics_dt: config.physics_dt(),
             travel_limit: config.options.travel_limit,
             compression_ratio: config.options.compression_ratio,
+            damper_model: config.options.damper_model(),
+            mr_force_scale: config.options.mr.map(|mr| mr.force_scale),
+            damper_tau: config.damper_tau,
             params: params_dict(py, p)?.unbind(),
             reward_weights: weights_dict(py, model, &config.reward_weights)?.unbind(),
         })

@@ -94,7 +94,7 @@ impl Policy {
     /// controller_params=None, lqr_gain=None, filter_gain=None, gains=None, control_dt=0.01,
     /// physics_dt=0.001)`.
     #[new]
-    #[pyo3(signature = (controller, model, params, observation_names, normalize_actions, controller_params=None, lqr_gain=None, filter_gain=None, gains=None, control_dt=0.01, physics_dt=0.001, compression_ratio=1.0))]
+    #[pyo3(signature = (controller, model, params, observation_names, normalize_actions, controller_params=None, lqr_gain=None, filter_gain=None, gains=None, control_dt=0.01, physics_dt=0.001, compression_ratio=1.0, mr_force_scale=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         controller: &str,
@@ -109,6 +109,7 @@ impl Policy {
         control_dt: f64,
         physics_dt: f64,
         compression_ratio: f64,
+        mr_force_scale: Option<f64>,
     ) -> PyResult<Self> {
         let model = model_kind(model)?;
         let params = params_from(model, None, params)?;
@@ -150,6 +151,7 @@ impl Policy {
                 control_dt,
                 physics_dt,
                 compression_ratio,
+                mr_force_scale,
             },
         )
         .map_err(value_error)?;

@@ -45,6 +45,7 @@ pub fn linear_model_of(params: &VehicleParams, travel_limit: f64) -> Result<Stat
         travel_limit,
         bump_stop_stiffness: 0.0,
         compression_ratio: 1.0,
+        mr: None,
     };
     params.model.dispatch(Design(params, options))
 }

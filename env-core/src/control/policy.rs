@@ -14,7 +14,7 @@ use super::lqg::{ClippedLqg, Estimator, SIGNALS_PER_CORNER};
 use super::{Controller, DamperConstants, DamperSignals};
 use crate::env::SENSOR_SIGNALS;
 use crate::error::{Error, Result};
-use crate::vehicle::{ModelOptions, ModelVisitor, Vehicle, VehicleParams};
+use crate::vehicle::{ModelOptions, ModelVisitor, MrDamper, Vehicle, VehicleParams};
 
 /// What a baseline policy evaluates.
 #[derive(Clone, Debug, PartialEq)]
@@ -45,6 +45,10 @@ pub struct PolicySetup<'a> {
     /// asymmetric damper in compression (the observed stroke velocity < 0) the policy commands
     /// that coefficient over the ratio, the command the damper turns into it (then clipped).
     pub compression_ratio: f64,
+    /// The environment's MR damper's force scale (`damper_model="mr"`), or None for the other
+    /// dampers. The policy then commands the voltage that makes the MR damper act with the
+    /// coefficient the law wants ([`crate::vehicle::MrDamper::voltage_for`]).
+    pub mr_force_scale: Option<f64>,
 }
 
 /// The names of the law gains of a vehicle: per damper (with its corner's suffix, e.g.
@@ -153,8 +157,13 @@ fn find(names: &[String], name: &str) -> Result<usize> {
 impl<const W: usize, const S: usize> Typed<W, S> {
     fn new(law: PolicyLaw, setup: &PolicySetup<'_>) -> Result<Self> {
         let (params, names) = (setup.params, setup.observation_names);
+        let mr = setup
+            .mr_force_scale
+            .map(MrDamper::spencer_1997)
+            .transpose()?;
         let options = ModelOptions {
             compression_ratio: setup.compression_ratio,
+            mr,
             ..ModelOptions::default()
         };
         let car = Vehicle::<W, S>::new(params, options)?;
@@ -205,6 +214,12 @@ impl<const W: usize, const S: usize> Typed<W, S> {
                 TypedLaw::Controller(controller)
             }
             PolicyLaw::Lqg(lqg) => {
+                if mr.is_some() {
+                    return Err(Error::invalid(
+                        "damper_model",
+                        "clipped_lqg's filter models a damper of known coefficient (linear or asymmetric), not the MR damper's hysteresis",
+                    ));
+                }
                 if damping_index.is_none() {
                     // Say which entry is missing.
                     find(names, &damping_names[0])?;
@@ -236,19 +251,19 @@ impl<const W: usize, const S: usize> Typed<W, S> {
         })
     }
 
-    /// The action (N*s/m, or normalised) for damping `c` at damper `w`.
-    fn action(&self, w: usize, c: f64) -> f32 {
-        let k = &self.hardware[w];
-        let c = c.clamp(k.c_min, k.c_max);
+    /// The action (the command, N*s/m or V, or normalised) for command `command` at damper `w`.
+    fn action(&self, w: usize, command: f64) -> f32 {
+        let (lo, hi) = self.car.command_range(w);
+        let command = command.clamp(lo, hi);
         if self.normalize {
-            let span = k.c_max - k.c_min;
+            let span = hi - lo;
             (if span > 0.0 {
-                2.0 * (c - k.c_min) / span - 1.0
+                2.0 * (command - lo) / span - 1.0
             } else {
                 0.0
             }) as f32
         } else {
-            c as f32
+            command as f32
         }
     }
 }
@@ -414,6 +429,7 @@ impl ObservationPolicy {
                 control_dt: 0.01,
                 physics_dt: 0.001,
                 compression_ratio: 1.0,
+                mr_force_scale: None,
             },
         )
     }
@@ -554,6 +570,7 @@ mod tests {
             control_dt: 0.01,
             physics_dt: 0.001,
             compression_ratio: 1.0,
+            mr_force_scale: None,
         };
         let law = Controller::Law(Law::from_name("skyhook_on_off", &[]).unwrap());
         let mut pi =
@@ -603,6 +620,7 @@ mod tests {
             control_dt: 0.01,
             physics_dt: 0.001,
             compression_ratio: 1.0,
+            mr_force_scale: None,
         };
         let make = || ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg.clone()), &setup).unwrap();
         let rows: Vec<Vec<f32>> = (0..3)
@@ -685,6 +703,7 @@ mod tests {
             control_dt: 0.01,
             physics_dt: 0.001,
             compression_ratio: 1.0,
+            mr_force_scale: None,
         };
         let e = ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg), &setup).unwrap_err();
         assert!(e.message.contains("\"damping\""), "{e}");

@@ -686,6 +686,12 @@ impl ClairvoyantEpisode {
                 Ok(Box::new(Episode::<W, S>::new(self.config, self.seed)?))
             }
         }
+        if config.options.mr.is_some() {
+            return Err(Error::invalid(
+                "damper_model",
+                "the clairvoyant bound differentiates the linear and asymmetric dampers only, not the MR damper's hysteresis",
+            ));
+        }
         let model = config.params.model;
         Ok(Self {
             model: model.dispatch(Build { config, seed })?,

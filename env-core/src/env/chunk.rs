@@ -12,12 +12,16 @@ use crate::integrate::{StageTime, rk4_advance};
 use crate::metrics::Accumulator;
 use crate::real::Real;
 use crate::road::SynthScratch;
-use crate::vehicle::{Outputs, Vehicle};
+use crate::vehicle::{MrState, Outputs, Vehicle};
 
 #[derive(Clone, Debug)]
 pub(super) struct Chunk<const W: usize, const S: usize> {
     pub(super) state: [L; S],
+    /// The damping command in effect after the lag, per damper: the coefficient (N*s/m), or
+    /// the MR damper's voltage (V).
     pub(super) coefficient: [L; W],
+    /// The MR damper's hysteretic state (unused by the other dampers).
+    pub(super) mr: MrState<L, W>,
     pub(super) accumulator: Accumulator<L, W>,
     pub(super) slots: Vec<Slot>,
     /// A lane whose every substep is recorded, and its record.
@@ -73,10 +77,55 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         for k in 0..S {
             self.state[k].set_lane(lane, rest[k]);
         }
+        let at_rest = shared.car.kinematics(&rest);
         for w in 0..W {
             self.coefficient[w].set_lane(lane, shared.damper.c_min[w]);
+            self.mr.hysteresis[w].set_lane(lane, 0.0);
+            self.mr.internal_displacement[w].set_lane(lane, at_rest.stroke[w]);
         }
         self.accumulator.clear_lane(lane);
+    }
+
+    /// The MR damper's force terms at the chunk's current state under the voltages `voltage`
+    /// (V): its viscous coefficient (N*s/m) and held force (N) per damper.
+    #[inline(always)]
+    fn mr_terms(&self, shared: &Shared<W, S>, voltage: &[L; W]) -> ([L; W], [L; W]) {
+        let mr = shared.car.options.mr.as_ref().expect("an MR damper");
+        let mut viscous = [L::splat(0.0); W];
+        let mut held = [L::splat(0.0); W];
+        for w in 0..W {
+            let stroke = shared.car.wheel_kinematics(&self.state, w).stroke;
+            (viscous[w], held[w]) = mr.force_terms(
+                voltage[w],
+                self.mr.hysteresis[w],
+                self.mr.internal_displacement[w],
+                stroke,
+            );
+        }
+        (viscous, held)
+    }
+
+    /// Evaluate the equations of motion at the chunk's current state with the damping command
+    /// `damping` in effect (coefficients, or the MR damper's voltages) over the road heights
+    /// `road` (m).
+    #[inline(always)]
+    fn evaluate_now<const ASYMMETRIC: bool, const MR: bool>(
+        &self,
+        shared: &Shared<W, S>,
+        damping: &[L; W],
+        road: &[L; W],
+        out: &mut Outputs<L, W>,
+    ) {
+        if MR {
+            let (viscous, held) = self.mr_terms(shared, damping);
+            shared
+                .car
+                .eval_into_hysteretic(&self.state, &viscous, &held, road, out);
+        } else {
+            shared
+                .car
+                .eval_into_with::<L, ASYMMETRIC>(&self.state, damping, road, out);
+        }
     }
 
     /// Write the observation of `lane` from the evaluation `out` of the chunk's current state
@@ -140,7 +189,14 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 road[w].set_lane(lane, heights[w]);
             }
         }
-        let (_, out) = shared.car.eval(&self.state, &self.coefficient, &road);
+        let mut out = Outputs::zeroed();
+        if shared.car.options.mr.is_some() {
+            self.evaluate_now::<false, true>(shared, &self.coefficient, &road, &mut out);
+        } else {
+            shared
+                .car
+                .eval_into(&self.state, &self.coefficient, &road, &mut out);
+        }
         let obs_dim = shared.obs_dim;
         for lane in 0..self.slots.len() {
             if lanes[lane] {
@@ -191,15 +247,17 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
     ) {
         // The damper model is decided here, once: each variant is its own kernel, with no
         // branch on it inside (see `Vehicle::eval_into_with`).
-        if shared.car.is_asymmetric() {
-            self.step_dispatch::<true>(shared, io, scratch)
+        if shared.car.options.mr.is_some() {
+            self.step_dispatch::<false, true>(shared, io, scratch)
+        } else if shared.car.is_asymmetric() {
+            self.step_dispatch::<true, false>(shared, io, scratch)
         } else {
-            self.step_dispatch::<false>(shared, io, scratch)
+            self.step_dispatch::<false, false>(shared, io, scratch)
         }
     }
 
     #[inline(always)]
-    fn step_dispatch<const ASYMMETRIC: bool>(
+    fn step_dispatch<const ASYMMETRIC: bool, const MR: bool>(
         &mut self,
         shared: &Shared<W, S>,
         io: ChunkIo<'_>,
@@ -212,40 +270,40 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 && std::arch::is_x86_feature_detected!("avx512dq")
             {
                 // SAFETY: the features were just detected.
-                return unsafe { self.step_avx512::<ASYMMETRIC>(shared, io, scratch) };
+                return unsafe { self.step_avx512::<ASYMMETRIC, MR>(shared, io, scratch) };
             }
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the feature was just detected.
-                return unsafe { self.step_avx2::<ASYMMETRIC>(shared, io, scratch) };
+                return unsafe { self.step_avx2::<ASYMMETRIC, MR>(shared, io, scratch) };
             }
         }
-        self.step_portable::<ASYMMETRIC>(shared, io, scratch)
+        self.step_portable::<ASYMMETRIC, MR>(shared, io, scratch)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
-    unsafe fn step_avx512<const ASYMMETRIC: bool>(
+    unsafe fn step_avx512<const ASYMMETRIC: bool, const MR: bool>(
         &mut self,
         shared: &Shared<W, S>,
         io: ChunkIo<'_>,
         scratch: &mut SynthScratch,
     ) {
-        self.step_portable::<ASYMMETRIC>(shared, io, scratch)
+        self.step_portable::<ASYMMETRIC, MR>(shared, io, scratch)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn step_avx2<const ASYMMETRIC: bool>(
+    unsafe fn step_avx2<const ASYMMETRIC: bool, const MR: bool>(
         &mut self,
         shared: &Shared<W, S>,
         io: ChunkIo<'_>,
         scratch: &mut SynthScratch,
     ) {
-        self.step_portable::<ASYMMETRIC>(shared, io, scratch)
+        self.step_portable::<ASYMMETRIC, MR>(shared, io, scratch)
     }
 
     #[inline(always)]
-    fn step_portable<const ASYMMETRIC: bool>(
+    fn step_portable<const ASYMMETRIC: bool, const MR: bool>(
         &mut self,
         shared: &Shared<W, S>,
         io: ChunkIo<'_>,
@@ -257,12 +315,12 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         // stays inlined into the vector-unit-specific callers.)
         let mut road_buffer = take_road_buffer();
         road_buffer.resize((2 * shared.config.substeps + 1) * W, L::splat(0.0));
-        self.step_with_road::<ASYMMETRIC>(shared, io, scratch, &mut road_buffer);
+        self.step_with_road::<ASYMMETRIC, MR>(shared, io, scratch, &mut road_buffer);
         put_road_buffer(road_buffer);
     }
 
     #[inline(always)]
-    fn step_with_road<const ASYMMETRIC: bool>(
+    fn step_with_road<const ASYMMETRIC: bool, const MR: bool>(
         &mut self,
         shared: &Shared<W, S>,
         io: ChunkIo<'_>,
@@ -320,10 +378,28 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         for sub in 0..substeps {
             held = shared.damper.respond(&mut self.coefficient, &command);
             let road0 = *road_at(2 * sub);
-            let k1 =
+            // The MR damper's force over the step: its viscous coefficient in place of the
+            // coefficient, and its held force.
+            let (mut coefficient, mut mr_held, mut stroke_start) = (held, [zero; W], [zero; W]);
+            if MR {
+                (coefficient, mr_held) = self.mr_terms(shared, &held);
+                for w in 0..W {
+                    stroke_start[w] = shared.car.wheel_kinematics(&self.state, w).stroke;
+                }
+            }
+            let k1 = if MR {
+                shared.car.eval_into_hysteretic(
+                    &self.state,
+                    &coefficient,
+                    &mr_held,
+                    &road0,
+                    &mut out,
+                )
+            } else {
                 shared
                     .car
-                    .eval_into_with::<L, ASYMMETRIC>(&self.state, &held, &road0, &mut out);
+                    .eval_into_with::<L, ASYMMETRIC>(&self.state, &held, &road0, &mut out)
+            };
             let squares = self.accumulator.push(
                 &shared.metrics,
                 &out,
@@ -347,7 +423,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                         out.body_acc[w].0[lane],
                         out.kinematics.stroke[w].0[lane],
                         out.kinematics.stroke_velocity[w].0[lane],
-                        held[w].0[lane],
+                        coefficient[w].0[lane],
                         out.tire_force[w].0[lane],
                         road0[w].0[lane],
                     ]);
@@ -366,16 +442,31 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                         StageTime::Mid => road_at(2 * sub + 1),
                         StageTime::End => road_at(2 * sub + 2),
                     };
-                    shared.car.derivative_with::<L, ASYMMETRIC>(s, &held, road)
+                    if MR {
+                        shared
+                            .car
+                            .derivative_hysteretic(s, &coefficient, &mr_held, road)
+                    } else {
+                        shared.car.derivative_with::<L, ASYMMETRIC>(s, &held, road)
+                    }
                 },
             );
+            if MR {
+                let mr = shared.car.options.mr.as_ref().expect("an MR damper");
+                for w in 0..W {
+                    let stroke_end = shared.car.wheel_kinematics(&self.state, w).stroke;
+                    mr.advance(
+                        held[w],
+                        &mut self.mr.hysteresis[w],
+                        &mut self.mr.internal_displacement[w],
+                        stroke_start[w],
+                        stroke_end,
+                        dt,
+                    );
+                }
+            }
         }
-        shared.car.eval_into_with::<L, ASYMMETRIC>(
-            &self.state,
-            &held,
-            road_at(2 * substeps),
-            &mut out,
-        );
+        self.evaluate_now::<ASYMMETRIC, MR>(shared, &held, road_at(2 * substeps), &mut out);
         let end = &out;
 
         let mut state_sum = L::splat(0.0);
@@ -440,6 +531,10 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 // Keep the lane's arithmetic finite until its reset.
                 for k in 0..S {
                     self.state[k].set_lane(lane, 0.0);
+                }
+                for w in 0..W {
+                    self.mr.hysteresis[w].set_lane(lane, 0.0);
+                    self.mr.internal_displacement[w].set_lane(lane, 0.0);
                 }
             }
         }

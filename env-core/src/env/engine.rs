@@ -13,7 +13,7 @@ use crate::metrics::{Accumulator, MetricConstants, WkFilter};
 use crate::random::rng_from_seed;
 use crate::real::Real;
 use crate::road::{RoadGenerator, WheelTracks};
-use crate::vehicle::{Damper, ModelVisitor, Vehicle};
+use crate::vehicle::{Damper, ModelVisitor, MrState, Vehicle};
 
 /// Seeds for a reset.
 #[derive(Clone, Copy, Debug)]
@@ -75,9 +75,10 @@ impl<const W: usize, const S: usize> Engine<W, S> {
         let car = Vehicle::<W, S>::new(&config.params, config.options)?;
         let physics_dt = config.physics_dt();
         car.check_step("physics_dt", physics_dt)?;
+        // The commands' range: the coefficients, or the MR damper's voltage.
         let damper = Damper::<W>::new(
-            std::array::from_fn(|w| config.params.axle_of_wheel(w).c_min),
-            std::array::from_fn(|w| config.params.axle_of_wheel(w).c_max),
+            std::array::from_fn(|w| car.command_range(w).0),
+            std::array::from_fn(|w| car.command_range(w).1),
             config.damper_tau,
             physics_dt,
         )?;
@@ -137,6 +138,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     trace: None,
                     state: [L::splat(0.0); S],
                     coefficient: std::array::from_fn(|w| L::splat(shared.damper.c_min[w])),
+                    mr: MrState::at_rest(&[L::splat(0.0); W]),
                     accumulator: Accumulator::new(),
                     slots,
                 }

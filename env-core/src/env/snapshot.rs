@@ -1,4 +1,5 @@
-//! Snapshots of an engine's evolving state (pickling): generators, states, dampers and episode
+//! Snapshots of an engine's evolving state (pickling): generators, states, dampers (with the MR
+//! damper's hysteresis) and episode
 //! accumulators, as bytes. Random roads are replayed from the generator saved at the start of
 //! their episode rather than stored.
 
@@ -39,6 +40,14 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                 }
                 for k in 0..W {
                     w.f64(chunk.coefficient[k].lane(lane));
+                }
+                if self.shared.car.options.mr.is_some() {
+                    // The MR damper's hysteresis (only then: the other dampers' bytes are as
+                    // they always were).
+                    for k in 0..W {
+                        w.f64(chunk.mr.hysteresis[k].lane(lane));
+                        w.f64(chunk.mr.internal_displacement[k].lane(lane));
+                    }
                 }
                 w.f64s(&chunk.accumulator.lane_values(lane));
                 slot.sensors.save(&self.shared.sensing, &mut w);
@@ -102,6 +111,12 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                 }
                 for k in 0..W {
                     chunk.coefficient[k].set_lane(lane, r.f64()?);
+                }
+                if shared.car.options.mr.is_some() {
+                    for k in 0..W {
+                        chunk.mr.hysteresis[k].set_lane(lane, r.f64()?);
+                        chunk.mr.internal_displacement[k].set_lane(lane, r.f64()?);
+                    }
                 }
                 if !chunk.accumulator.set_lane_values(lane, &r.f64s()?) {
                     return Err(Error::invalid("state", "saved metrics have the wrong size"));

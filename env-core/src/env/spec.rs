@@ -373,7 +373,7 @@ impl EnvConfig {
             Some(mode) => AutoresetMode::parse(&mode)?,
             None => autoreset,
         };
-        let damper_tau = kw.f64_or("damper_tau", 0.0)?;
+        let damper_tau = crate::keywords::damper_tau(&mut kw, &options)?;
         let num_threads = match kw.i64("num_threads")? {
             None => None,
             Some(n) if (1..=1024).contains(&n) => Some(n as usize),

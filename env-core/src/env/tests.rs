@@ -37,11 +37,22 @@ fn settings(extra: Vec<(String, config::Value)>, mode: AutoresetMode) -> EnvConf
         .config
 }
 
-/// Actions that depend on the step and the sub-environment index, within and beyond bounds.
+/// Actions that depend on the step and the sub-environment index, within and beyond bounds
+/// (of a damper's coefficient, N*s/m).
 fn actions(n: usize, step: usize) -> Vec<f32> {
+    scaled_actions(n, step, 1.0)
+}
+
+/// [`actions`] times `scale` (1e-3 for the MR damper's voltage: 0 to 4 V).
+fn scaled_actions(n: usize, step: usize, scale: f32) -> Vec<f32> {
     (0..2 * n)
-        .map(|k| ((k * 7919 + step * 104_729) % 4000) as f32)
+        .map(|k| ((k * 7919 + step * 104_729) % 4000) as f32 * scale)
         .collect()
+}
+
+/// The MR damper's settings.
+fn mr() -> Vec<(String, config::Value)> {
+    vec![("damper_model".to_string(), config::Value::Str("mr".into()))]
 }
 
 fn rollout(
@@ -50,12 +61,22 @@ fn rollout(
     threads: usize,
     steps: usize,
 ) -> Vec<(Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>)> {
+    scaled_rollout(config, n, threads, steps, 1.0)
+}
+
+fn scaled_rollout(
+    config: &EnvConfig,
+    n: usize,
+    threads: usize,
+    steps: usize,
+    scale: f32,
+) -> Vec<(Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>)> {
     let mut engine = make_engine(config.clone(), n, threads, 99);
     let mut b = Buffers::new(config, n);
     engine.reset(Seeds::Base(1000), None, &mut b.obs).unwrap();
     let mut out = vec![(b.obs.clone(), vec![], vec![], vec![])];
     for step in 0..steps {
-        b.step(&mut engine, &actions(n, step)).unwrap();
+        b.step(&mut engine, &scaled_actions(n, step, scale)).unwrap();
         out.push((
             b.obs.clone(),
             b.reward.clone(),
@@ -68,11 +89,24 @@ fn rollout(
 
 #[test]
 fn results_do_not_depend_on_threads_or_chunking() {
-    let config = settings(vec![], AutoresetMode::NextStep);
+    check_thread_and_chunk_invariance(vec![], 1.0);
+}
+
+#[test]
+fn results_do_not_depend_on_threads_or_chunking_with_the_mr_damper() {
+    check_thread_and_chunk_invariance(mr(), 1e-3);
+}
+
+fn check_thread_and_chunk_invariance(extra: Vec<(String, config::Value)>, scale: f32) {
+    let config = settings(extra, AutoresetMode::NextStep);
     let n = 9; // two full chunks and a partial one
-    let one = rollout(&config, n, 1, 70);
+    let one = scaled_rollout(&config, n, 1, 70, scale);
     for threads in [2, 4] {
-        assert_eq!(one, rollout(&config, n, threads, 70), "{threads} threads");
+        assert_eq!(
+            one,
+            scaled_rollout(&config, n, threads, 70, scale),
+            "{threads} threads"
+        );
     }
     // Sub-environment i of the batch is the single environment seeded 1000 + i.
     let obs_dim = config.obs_dim();
@@ -84,7 +118,7 @@ fn results_do_not_depend_on_threads_or_chunking() {
             .unwrap();
         assert_eq!(b.obs[..], one[0].0[i * obs_dim..(i + 1) * obs_dim]);
         for step in 0..70 {
-            let a = actions(n, step);
+            let a = scaled_actions(n, step, scale);
             b.step(&mut single, &a[2 * i..2 * i + 2]).unwrap();
             let (obs, reward, terminated, truncated) = &one[step + 1];
             assert_eq!(
@@ -200,7 +234,43 @@ fn out_of_range_actions_saturate() {
 
 #[test]
 fn a_restored_engine_continues_bit_identically() {
-    let config = settings(vec![], AutoresetMode::NextStep);
+    check_restore(vec![], 1.0);
+}
+
+/// The MR damper's hysteresis is part of the saved state: an engine restored mid-episode
+/// continues as the original, and one restored without it would not.
+#[test]
+fn a_restored_engine_with_the_mr_damper_continues_bit_identically() {
+    check_restore(mr(), 1e-3);
+    let config = settings(mr(), AutoresetMode::NextStep);
+    let mut engine = Engine::<2, 8>::new(config.clone(), 5, 1, 0).unwrap();
+    let mut b = Buffers::new(&config, 5);
+    engine.reset(Seeds::Base(21), None, &mut b.obs).unwrap();
+    for step in 0..17 {
+        engine
+            .step(&scaled_actions(5, step, 1e-3), b.step_buffers())
+            .unwrap();
+    }
+    let saved = engine.save_state();
+    let mut forgetful = Engine::<2, 8>::new(config.clone(), 5, 1, 0).unwrap();
+    forgetful.load_state(&saved).unwrap();
+    assert_ne!(forgetful.chunks[0].mr.hysteresis[0].lane(0), 0.0);
+    forgetful.chunks[0].mr.hysteresis[0].set_lane(0, 0.0);
+    let mut c = Buffers::new(&config, 5);
+    engine
+        .step(&scaled_actions(5, 17, 1e-3), b.step_buffers())
+        .unwrap();
+    forgetful
+        .step(&scaled_actions(5, 17, 1e-3), c.step_buffers())
+        .unwrap();
+    let obs_dim = config.obs_dim();
+    assert_ne!(b.obs[..obs_dim], c.obs[..obs_dim]);
+    assert_eq!(b.obs[obs_dim..], c.obs[obs_dim..]);
+}
+
+fn check_restore(extra: Vec<(String, config::Value)>, scale: f32) {
+    let actions = |n, step| scaled_actions(n, step, scale);
+    let config = settings(extra, AutoresetMode::NextStep);
     let mut engine = make_engine(config.clone(), 5, 2, 0);
     let mut b = Buffers::new(&config, 5);
     engine.reset(Seeds::Base(21), None, &mut b.obs).unwrap();
@@ -259,6 +329,7 @@ proptest::proptest! {
         mass_scale in 0.3f64..3.0,
         stiffness_scale in 0.3f64..3.0,
         bump_stop in 0usize..3,
+        damper in 0usize..3,
         actions in proptest::collection::vec(-1e12f32..1e12f32, 2 * 3 * 40),
     ) {
         let kw = vec![
@@ -270,6 +341,7 @@ proptest::proptest! {
             ("damper_tau".to_string(), config::Value::Float([0.0, 0.0015, 0.008, 0.02][tau_index])),
             ("tire_liftoff".to_string(), config::Value::Bool(liftoff)),
             ("bump_stop_stiffness".to_string(), config::Value::Float([0.0, 1e5, 1e6][bump_stop])),
+            ("damper_model".to_string(), config::Value::Str(["linear", "asymmetric", "mr"][damper].into())),
             ("params".to_string(), config::Value::Map(vec![
                 ("sprung_mass".into(), 730.0 * mass_scale),
                 ("spring_stiffness_front".into(), 19_960.0 * stiffness_scale),

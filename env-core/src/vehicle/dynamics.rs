@@ -13,7 +13,7 @@
 //! pitch term for the quarter car. The stroke (suspension deflection) is
 //! `mount - x2`, positive in extension.
 
-use super::{ModelKind, VehicleParams};
+use super::{ModelKind, MrDamper, VehicleParams};
 use crate::error::{Error, Result};
 use crate::real::Real;
 
@@ -32,6 +32,9 @@ pub struct ModelOptions {
     /// acts in rebound (extension, V_rel > 0) and `compression_ratio * c` in compression, as
     /// real dampers are built (`damper_model="asymmetric"`); 1 for the thesis' linear damper.
     pub compression_ratio: f64,
+    /// The magnetorheological damper (`damper_model="mr"`, see [`MrDamper`]) in place of the
+    /// linear one: the command is then its voltage (V), and the force is the model's.
+    pub mr: Option<MrDamper>,
 }
 
 impl Default for ModelOptions {
@@ -41,11 +44,35 @@ impl Default for ModelOptions {
             travel_limit: 0.1,
             bump_stop_stiffness: 0.0,
             compression_ratio: 1.0,
+            mr: None,
         }
     }
 }
 
 impl ModelOptions {
+    /// The damper model's name in the API: "linear", "asymmetric" or "mr".
+    pub fn damper_model(&self) -> &'static str {
+        if self.mr.is_some() {
+            "mr"
+        } else if self.compression_ratio != 1.0 {
+            "asymmetric"
+        } else {
+            "linear"
+        }
+    }
+
+    /// The range of damper `w`'s command on a vehicle with `params`: [c_min, c_max] (N*s/m),
+    /// or [0, voltage_max] (V) for the MR damper.
+    pub fn command_range(&self, params: &VehicleParams, w: usize) -> (f64, f64) {
+        match &self.mr {
+            Some(mr) => (0.0, mr.voltage_max),
+            None => {
+                let axle = params.axle_of_wheel(w);
+                (axle.c_min, axle.c_max)
+            }
+        }
+    }
+
     /// The thesis' linear model: no tyre lift-off, no bump stop.
     pub fn linear() -> Self {
         Self {
@@ -81,6 +108,12 @@ impl ModelOptions {
                     "must be in (0, 10] (compression over rebound coefficient), got {}",
                     self.compression_ratio
                 ),
+            ));
+        }
+        if self.mr.is_some() && self.compression_ratio != 1.0 {
+            return Err(Error::invalid(
+                "compression_ratio",
+                "applies to damper_model=\"asymmetric\" only, not to the MR damper",
             ));
         }
         if self.bump_stop_stiffness > 0.0 && !self.travel_limit.is_finite() {
@@ -372,17 +405,27 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         c * (v.max(zero) + v.min(zero) * self.options.compression_ratio)
     }
 
-    /// The command (N*s/m) that makes a damper act with coefficient `c` at stroke velocity
+    /// The command that makes a damper act with coefficient `c` (N*s/m) at stroke velocity
     /// `stroke_velocity` (m/s): the inverse of [`Self::damping_in_effect`] (`c` itself for the
-    /// linear damper and in rebound, `c / compression_ratio` in compression).
+    /// linear damper and in rebound, `c / compression_ratio` in compression), or for the MR
+    /// damper the voltage (V) of [`MrDamper::voltage_for`].
     #[inline(always)]
     pub fn command_for(&self, c: f64, stroke_velocity: f64) -> f64 {
+        if let Some(mr) = &self.options.mr {
+            return mr.voltage_for(c, stroke_velocity);
+        }
         let ratio = self.options.compression_ratio;
         if ratio != 1.0 && stroke_velocity < 0.0 {
             c / ratio
         } else {
             c
         }
+    }
+
+    /// The range of damper `w`'s command: [c_min, c_max] (N*s/m), or [0, voltage_max] (V)
+    /// for the MR damper.
+    pub fn command_range(&self, w: usize) -> (f64, f64) {
+        self.options.command_range(&self.params, w)
     }
 
     /// Whether the damper is asymmetric (`compression_ratio` != 1).
@@ -413,6 +456,33 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         self.evaluate_either(s, c, road, Some(out))
     }
 
+    /// [`Self::eval_into`] for the MR damper: its force is `c V_rel + held` (see
+    /// [`MrDamper::force_terms`]), with `c` its viscous coefficient and `held` its held force
+    /// (N) per damper.
+    #[inline(always)]
+    pub fn eval_into_hysteretic<T: Real>(
+        &self,
+        s: &[T; S],
+        c: &[T; W],
+        held: &[T; W],
+        road: &[T; W],
+        out: &mut Outputs<T, W>,
+    ) -> [T; S] {
+        self.evaluate::<T, false>(s, c, Some(held), road, Some(out))
+    }
+
+    /// [`Self::derivative`] for the MR damper (see [`Self::eval_into_hysteretic`]).
+    #[inline(always)]
+    pub fn derivative_hysteretic<T: Real>(
+        &self,
+        s: &[T; S],
+        c: &[T; W],
+        held: &[T; W],
+        road: &[T; W],
+    ) -> [T; S] {
+        self.evaluate::<T, false>(s, c, Some(held), road, None)
+    }
+
     /// State derivative only.
     #[inline(always)]
     pub fn derivative<T: Real>(&self, s: &[T; S], c: &[T; W], road: &[T; W]) -> [T; S] {
@@ -429,9 +499,9 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         record: Option<&mut Outputs<T, W>>,
     ) -> [T; S] {
         if self.is_asymmetric() {
-            self.evaluate::<T, true>(s, c, road, record)
+            self.evaluate::<T, true>(s, c, None, road, record)
         } else {
-            self.evaluate::<T, false>(s, c, road, record)
+            self.evaluate::<T, false>(s, c, None, road, record)
         }
     }
 
@@ -447,7 +517,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         out: &mut Outputs<T, W>,
     ) -> [T; S] {
         debug_assert_eq!(ASYMMETRIC, self.is_asymmetric());
-        self.evaluate::<T, ASYMMETRIC>(s, c, road, Some(out))
+        self.evaluate::<T, ASYMMETRIC>(s, c, None, road, Some(out))
     }
 
     /// [`Self::derivative`] with the damper model fixed at compile time (see
@@ -460,16 +530,18 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         road: &[T; W],
     ) -> [T; S] {
         debug_assert_eq!(ASYMMETRIC, self.is_asymmetric());
-        self.evaluate::<T, ASYMMETRIC>(s, c, road, None)
+        self.evaluate::<T, ASYMMETRIC>(s, c, None, road, None)
     }
 
     /// The equations of motion, written once: the state derivative, and the outputs into
     /// `record` when given (after inlining, the `None` case computes only the derivative).
+    /// `held` is the MR damper's held force (N) per damper, added to `c V_rel`.
     #[inline(always)]
     fn evaluate<T: Real, const ASYMMETRIC: bool>(
         &self,
         s: &[T; S],
         c: &[T; W],
+        held: Option<&[T; W]>,
         road: &[T; W],
         mut record: Option<&mut Outputs<T, W>>,
     ) -> [T; S] {
@@ -485,9 +557,11 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             let kin = self.wheel_kinematics(s, w);
             let stroke = kin.stroke;
             // F_d = c_d * V_rel (eqs 2.6, 2.21, 2.22), with c_d the rebound or the compression
-            // coefficient for an asymmetric damper.
+            // coefficient for an asymmetric damper; plus the held force of the MR damper.
             let damper = if ASYMMETRIC {
                 self.asymmetric_damper_force(c[w], kin.stroke_velocity)
+            } else if let Some(held) = held {
+                c[w] * kin.stroke_velocity + held[w]
             } else {
                 c[w] * kin.stroke_velocity
             };
@@ -822,8 +896,14 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     /// either end of their range and, if enabled, the bump stops engaged. Beyond it the
     /// integration blows up; the stiffest mode is the wheel hop on the tyre.
     pub fn max_stable_dt(&self) -> f64 {
-        let c_min: [f64; W] = std::array::from_fn(|w| self.params.axle_of_wheel(w).c_min);
-        let c_max: [f64; W] = std::array::from_fn(|w| self.params.axle_of_wheel(w).c_max);
+        let mut c_min: [f64; W] = std::array::from_fn(|w| self.params.axle_of_wheel(w).c_min);
+        let mut c_max: [f64; W] = std::array::from_fn(|w| self.params.axle_of_wheel(w).c_max);
+        if let Some(mr) = &self.options.mr {
+            // The MR damper's viscous coefficient at either end of its voltage range.
+            let viscous = |u: f64| mr.force_terms(u, 0.0, 0.0, 0.0).0;
+            c_min = [viscous(0.0); W];
+            c_max = [viscous(mr.voltage_max); W];
+        }
         let mut points = vec![[0.0; S]];
         if self.options.bump_stop_stiffness > 0.0 {
             // Every stroke beyond the travel limit: the wheels pushed up into the bump stops.
