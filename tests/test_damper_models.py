@@ -80,7 +80,7 @@ def test_every_env_kind_reports_its_damper_and_the_laws_run_on_it(env_id):
     "kwargs, name",
     [
         ({"compression_ratio": 0.5}, "compression_ratio.*asymmetric"),
-        ({"damper_model": "mr"}, 'damper_model.*"linear" or "asymmetric"'),
+        ({"damper_model": "magic"}, 'damper_model.*"linear", "asymmetric" or "mr"'),
         ({"damper_model": "asymmetric", "compression_ratio": 0.0}, "compression_ratio.*\\(0, 10\\]"),
         ({"damper_model": "asymmetric", "compression_ratio": float("inf")}, "compression_ratio"),
     ],

@@ -77,7 +77,10 @@ def simulate(**kwargs: Any) -> dict[str, Any]:
       ``bump_stop_stiffness`` (N/m) [0 = none], ``damper_tau`` (s) [0 = ideal damper],
       ``damper_model`` [``"linear"``; ``"asymmetric"``: the coefficient in rebound,
       ``compression_ratio`` (0.5) times it in compression, the law's wanted coefficient
-      commanded over the ratio in compression]
+      commanded over the ratio in compression; ``"mr"``: the magnetorheological damper of
+      Spencer et al. 1997 (modified Bouc-Wen), the law's wanted coefficient commanded as the
+      voltage of its post-yield asymptote, forces times ``mr_force_scale`` (1), ``damper_tau``
+      then 1/190 s by default (their current driver)]
     - ``controller``: a law of :data:`suspension_gym.baselines.NAMES` [``"passive"``];
       ``controller_params``: dict, e.g. ``{"alpha": 0.85}`` for ``hybrid_sh_gh``;
       ``clipped_lqr`` is designed as the baseline designs it
@@ -88,7 +91,8 @@ def simulate(**kwargs: Any) -> dict[str, Any]:
     (half and full car), ``roll`` and ``roll_acc`` (full car); per wheel, shape
     ``(T, n_wheels)``, front first (full car: FL, FR, RL, RR): ``wheel_acc``,
     ``body_acc`` (at the mount), ``deflection``, ``stroke_velocity``, ``damping`` (held: the
-    command after the lag; an asymmetric damper's rebound one), ``damper_force``,
+    command after the lag; an asymmetric damper's rebound one; the MR damper's viscous
+    coefficient c0 c1 / (c0 + c1)), ``damper_force``,
     ``tire_force`` (dynamic), ``road``; ``transmissibility_freq`` (Hz) and ``transmissibility``
     (F, n_wheels); and ``metrics``, a dict of floats.
 

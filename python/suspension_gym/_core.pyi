@@ -118,6 +118,23 @@ class EnvFacts:
     def compression_ratio(self) -> float:
         """The damper's compression coefficient over its rebound one (1: the linear damper)."""
     @property
+    def damper_model(self) -> str:
+        """``"linear"``, ``"asymmetric"`` or ``"mr"``."""
+    @property
+    def mr_force_scale(self) -> float | None:
+        """The MR damper's force scale (None for the other dampers)."""
+    @property
+    def damper_tau(self) -> float:
+        """The damper's lag time constant (s)."""
+    @property
+    def command_min(self) -> list[float]:
+        """The lowest command per damper, the action's bound: c_min (N*s/m), or 0 V for the MR
+        damper."""
+    @property
+    def command_max(self) -> list[float]:
+        """The highest command per damper: c_max (N*s/m), or the MR damper's highest voltage
+        (V)."""
+    @property
     def params(self) -> dict[str, float]:
         """The vehicle parameters (SI units)."""
     @property
@@ -221,6 +238,7 @@ class Policy:
         control_dt: float = 0.01,
         physics_dt: float = 0.001,
         compression_ratio: float = 1.0,
+        mr_force_scale: float | None = None,
     ) -> Policy:
         """The law ``controller`` for a vehicle ``model`` with ``params`` overrides, reading the
         observation entries ``observation_names``; ``lqr_gain`` (n_dampers x state length,
@@ -229,7 +247,9 @@ class Policy:
         ``physics_dt`` (s); ``gains``: law gains per damper (``c_sky``, ``c_gnd``, ``c_on`` with
         the corner's suffix) in place of the vehicle's, the actions staying within its
         [c_min, c_max]; ``compression_ratio``: the env's asymmetric damper (its compression
-        coefficient over the rebound one), whose command the policy inverts in compression."""
+        coefficient over the rebound one), whose command the policy inverts in compression;
+        ``mr_force_scale``: the env's MR damper (``damper_model="mr"``), whose voltage the policy
+        commands for the law's coefficient (the inverse of its post-yield asymptote)."""
     def act(self, observation: Any, episode_start: Any = None) -> _F32:
         """Actions for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``;
         ``episode_start`` (one bool per row, or one) restarts the flagged rows' filters (a

@@ -128,6 +128,7 @@ ENV_FACTS = (
     "reward_weights",
     "travel_limit",
     "compression_ratio",
+    "mr_force_scale",
     "control_dt",
     "physics_dt",
 )
@@ -551,6 +552,7 @@ class Policy:
             float(facts["control_dt"]),
             float(facts["physics_dt"]),
             float(facts["compression_ratio"]),
+            facts["mr_force_scale"],
         )
 
     @property

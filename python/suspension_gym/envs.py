@@ -23,11 +23,12 @@ from . import _core
 
 def make_spaces(facts: _core.EnvFacts) -> tuple[spaces.Box, spaces.Box]:
     """The single-environment action and observation spaces of an engine's facts."""
-    c_min, c_max = np.asarray(facts.c_min, dtype=np.float32), np.asarray(facts.c_max, dtype=np.float32)
+    low = np.asarray(facts.command_min, dtype=np.float32)
+    high = np.asarray(facts.command_max, dtype=np.float32)
     if facts.normalize_actions:
-        action_space = spaces.Box(-1.0, 1.0, shape=c_min.shape, dtype=np.float32)
+        action_space = spaces.Box(-1.0, 1.0, shape=low.shape, dtype=np.float32)
     else:
-        action_space = spaces.Box(c_min, c_max, dtype=np.float32)
+        action_space = spaces.Box(low, high, dtype=np.float32)
     layout = facts.observation_layout
     low = np.asarray(layout.low, dtype=np.float32)
     high = np.asarray(layout.high, dtype=np.float32)
@@ -130,6 +131,22 @@ class EngineAttributes:
         """The damper's compression coefficient over its rebound one (1: the linear damper;
         ``damper_model="asymmetric"``)."""
         return self.facts.compression_ratio
+
+    @property
+    def damper_model(self) -> str:
+        """``"linear"``, ``"asymmetric"`` or ``"mr"`` (the magnetorheological damper)."""
+        return self.facts.damper_model
+
+    @property
+    def mr_force_scale(self) -> float | None:
+        """The MR damper's force scale (``damper_model="mr"``; None for the other dampers)."""
+        return self.facts.mr_force_scale
+
+    @property
+    def command_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The commands' bounds per damper, front first: (c_min, c_max) in N*s/m, or for the
+        MR damper (0, 2.25) V."""
+        return np.asarray(self.facts.command_min), np.asarray(self.facts.command_max)
 
     @property
     def travel_limit(self) -> float:
@@ -315,6 +332,17 @@ stops) runs in Rust. Roads: ISO 8608 random profiles named by the seed, or the h
 `Box(c_min, c_max, ({len(corners)},), float32)`: the damping coefficient (N*s/m) commanded per
 damper, front first; with `normalize_actions=True`, `Box(-1, 1)` mapped linearly onto
 [c_min, c_max]. Finite values beyond the bounds saturate; NaN/inf raise `ValueError`.
+
+The damper (`damper_model`): `"linear"` (F = c V_rel, the thesis'); `"asymmetric"` (the
+commanded coefficient in rebound, `compression_ratio` times it in compression); `"mr"`, the
+magnetorheological damper of Spencer et al. (1997, the modified Bouc-Wen model with their
+identified parameters, forces times `mr_force_scale`), whose action is its command voltage,
+`Box(0, 2.25)` V (or `Box(-1, 1)` normalised), whose hysteresis is part of the state (snapshots,
+pickling), whose current driver is the lag `damper_tau` (default 1/190 s) and whose damping
+observation is the voltage in effect over 2.25 V. `damper_tau` lags every model's command.
+The baseline laws run on each: they decide a coefficient, and command what makes the damper act
+with it (over the ratio in compression; for the MR damper, the voltage of its post-yield
+asymptote `|F| = alpha(v) z_s + c0(v) |V_rel|`, clamped to [0, 2.25] V).
 
 {_table(("Num", "Damper", "c_min (N*s/m)", "c_max (N*s/m)"), action_rows)}
 
