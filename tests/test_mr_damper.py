@@ -152,7 +152,8 @@ def test_a_law_commands_the_voltage_of_its_coefficient(normalize):
 
 @pytest.mark.parametrize("env_id", [QUARTER_CAR_ID, HALF_CAR_ID, FULL_CAR_ID])
 def test_every_law_runs_on_the_mr_damper(env_id):
-    venv = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", damper_model="mr", mr_force_scale=0.5)
+    mr = dict(damper_model="mr", mr_force_scale=0.5)
+    venv = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", **mr)
     assert venv.get_attr("damper_model") == ("mr",) * 3
     returns = {}
     for name in baselines.NAMES:
@@ -161,7 +162,7 @@ def test_every_law_runs_on_the_mr_damper(env_id):
         full = name == "clipped_lqr"
         env = venv
         if full:
-            env = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", damper_model="mr", mr_force_scale=0.5, observation_mode="full")
+            env = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", observation_mode="full", **mr)
         policy = baselines.make(name, env)
         obs, _ = env.reset(seed=0)
         total = np.zeros(3)

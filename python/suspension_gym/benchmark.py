@@ -23,6 +23,12 @@ reward weightings, :data:`FRONTIER_ALPHAS`, on one condition) is drawn behind th
 ``tradeoff.png``. Bounds are cached in ``OUT/bounds/`` and looked up in the recorded
 ``baselines/results/bounds/`` first, so a run whose episodes and starts match the recorded ones
 computes none; a cold computation of the full suite takes minutes (see the report).
+
+Unless ``--no-robustness``, passive, each law at its tuned gains and every agent run again with
+one realism option on at a time (sensor noise, a 20 ms measurement delay, a 20 ms damper lag, an
+asymmetric damper, the MR damper) on a few of the suite's conditions
+(:mod:`suspension_gym.robustness`): the report's robustness section, ``robustness.csv`` and
+``robustness_episodes.csv``.
 """
 
 from __future__ import annotations
@@ -45,7 +51,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from . import ENV_IDS, HALF_CAR_ID, baselines, policy_file, residual, thesis
+from . import ENV_IDS, HALF_CAR_ID, baselines, policy_file, residual, robustness, thesis
 
 #: Where the shipped agents live, relative to the repository root: the PPO agent trained from
 #: scratch on the sensors, and the two CMA-ES residual agents, one on the clipped LQR (the full
@@ -1151,10 +1157,12 @@ def write_outputs(
     plots: bool = True,
     thesis_table: bool = True,
     policies: dict[str, Any] | None = None,
+    robustness_result: dict[str, Any] | None = None,
 ) -> list[pathlib.Path]:
     """Write the report, CSVs, the suite and the plots into `out`; return the files. With
     `plots` and the run's `policies` (name -> what :func:`run_suite` evaluated), also the bump
-    clip (:func:`bump_clip`)."""
+    clip (:func:`bump_clip`); with `robustness_result` (:func:`suspension_gym.robustness.run`),
+    its section and tables."""
     out.mkdir(parents=True, exist_ok=True)
     files = []
     suite: Suite = results["suite"]
@@ -1213,6 +1221,9 @@ def write_outputs(
         text += ["## Gap closed per condition (%)", "", format_condition_gaps(results), ""]
         text += bound_section(results)
         text += frontier_section(results)
+    if robustness_result is not None:
+        text += robustness.section(robustness_result)
+        files += robustness.write(robustness_result, out)
     if plots:
         from . import plots as plotting
 
@@ -1391,6 +1402,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=_positive_float, help=f"episode duration (s) {default('episode_duration')}")
     parser.add_argument("--no-plots", action="store_true", help="tables only")
     parser.add_argument(
+        "--no-robustness",
+        action="store_true",
+        help="no robustness section (else passive, each law at its tuned gains and every agent again with sensor "
+        "noise, a measurement delay, a damper lag, an asymmetric and an MR damper)",
+    )
+    parser.add_argument(
         "--no-bound",
         action="store_true",
         help="no clairvoyant bounds, gap-closed tables or frontier (else cached under OUT/bounds and "
@@ -1489,12 +1506,24 @@ def main(argv: list[str] | None = None) -> int:
             f"benchmark: clairvoyant bounds (cached in {out / 'bounds'}, looked up in the recorded ones first)", file=sys.stderr
         )
         compute_bounds(results, out / "bounds", shipped_bounds_dirs(), progress=lambda m: print(m, file=sys.stderr))
+    robustness_result = None
+    if not args.no_robustness:
+        chosen = robustness.policies_of(policies, TUNED_SUFFIX)
+        print(
+            f"benchmark: robustness, {len(chosen)} policies x {len(robustness.VARIANTS)} variants x "
+            f"{len(robustness.conditions(suite))} conditions",
+            file=sys.stderr,
+        )
+        robustness_result = robustness.run(chosen, suite, progress=lambda m: print(m, file=sys.stderr))
     rows = summarise(results)
     if "gap_closed" in results:
         print(format_gap_table(rows, markdown=False))
         print()
     print(format_table(rows, markdown=False))
-    files = write_outputs(results, rows, out, plots=not args.no_plots, policies=policies)
+    if robustness_result is not None:
+        print()
+        print(robustness.format_table(robustness_result, markdown=False))
+    files = write_outputs(results, rows, out, plots=not args.no_plots, policies=policies, robustness_result=robustness_result)
     print(f"\n{time.time() - start:.0f} s; wrote:")
     for path in files:
         print(f"  {path}")
@@ -1514,4 +1543,8 @@ def _add_agent(policies: dict[str, Any], agent: AgentPolicy, path: str | pathlib
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run the package's module, not this __main__ copy of it, so that its classes (AgentPolicy)
+    # are the ones the rest of the package (suspension_gym.robustness) checks against.
+    from suspension_gym import benchmark as _benchmark
+
+    sys.exit(_benchmark.main())
