@@ -26,7 +26,7 @@ from google.rpc import code_pb2
 from gymnasium.vector import AutoresetMode
 
 import suspension_gym
-from suspension_gym import remote, serve
+from suspension_gym import baselines, remote, serve
 from suspension_gym.errors import UnexpectedKeywordError
 
 HALF, QUARTER = suspension_gym.HALF_CAR_ID, suspension_gym.QUARTER_CAR_ID
@@ -392,13 +392,17 @@ def test_get_attr_reads_the_servers_facts():
             "reward_weights",
             "action_space",
             "observation_space",
+            "damper_model",
+            "mr_force_scale",
         ):
             assert far.get_attr(name) == near.get_attr(name), name
         assert [without_rendering(m) for m in far.get_attr("metadata")] == [
             without_rendering(m) for m in near.get_attr("metadata")
         ]
-        bounds_far, bounds_near = far.get_attr("damping_bounds")[0], near.get_attr("damping_bounds")[0]
-        assert all(np.array_equal(a, b) for a, b in zip(bounds_far, bounds_near))
+        for bounds in ("damping_bounds", "command_bounds"):
+            bounds_far, bounds_near = far.get_attr(bounds)[0], near.get_attr(bounds)[0]
+            assert all(np.array_equal(a, b) for a, b in zip(bounds_far, bounds_near)), bounds
+        assert far.get_attr("mr_force_scale") == (None, None)
         far.reset(seed=4)
         near.reset(seed=4)
         far.step(np.zeros((2, 2), np.float32))
@@ -409,6 +413,25 @@ def test_get_attr_reads_the_servers_facts():
             far.get_attr("no_such_attribute")
         with pytest.raises(AttributeError):
             far.set_attr("speed_kmh", [1, 2])
+    finally:
+        far.close()
+        near.close()
+
+
+def test_a_remote_mr_damper_env_gives_its_facts_and_a_law_acts_as_locally():
+    server = shared_server()
+    kwargs = {"max_episode_steps": 30, "damper_model": "mr", "mr_force_scale": 0.5}
+    far = remote.make_vec(server.address, HALF, 2, num_threads=1, **kwargs)
+    near = local_vec(HALF, 2, **kwargs)
+    try:
+        assert far.get_attr("damper_model") == ("mr", "mr") and far.get_attr("mr_force_scale") == (0.5, 0.5)
+        assert far.single_action_space == near.single_action_space
+        policies = [baselines.make("skyhook_on_off", env) for env in (far, near)]
+        obs = [env.reset(seed=3)[0] for env in (far, near)]
+        for _ in range(30):
+            actions = [p.predict(o)[0] for p, o in zip(policies, obs)]
+            np.testing.assert_array_equal(*actions)
+            obs = [env.step(a)[0] for env, a in zip((far, near), actions)]
     finally:
         far.close()
         near.close()

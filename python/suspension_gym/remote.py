@@ -391,9 +391,11 @@ class RemoteVectorEnv(gym.vector.VectorEnv):
             return tuple(array[i] for i in range(self.num_envs))
         if array.ndim == 0:
             value = array.item()
+        elif array.ndim == 1 and array.size == 0:
+            value = None  # the server's None (see serve.py)
         elif array.dtype.kind == "U":
             value = tuple(str(x) for x in array)
-        elif name == "damping_bounds":
+        elif name in ("damping_bounds", "command_bounds"):
             value = (array[0], array[1])
         else:
             value = array

@@ -633,7 +633,10 @@ class World:
                 value = getattr(self.venv, name) if name == "num_threads" else self.venv.get_attr(name)[0]
             except AttributeError:
                 continue
-            if isinstance(value, dict):
+            if value is None:
+                # None (e.g. mr_force_scale without the MR damper) travels as an empty array.
+                properties[name] = pack_array(np.zeros(0, dtype=np.float64))
+            elif isinstance(value, dict):
                 properties[name] = {key: pack_array(np.asarray(v)) for key, v in value.items()}
             elif isinstance(value, tuple) and value and isinstance(value[0], str):
                 properties[name] = pack_array(np.asarray(value, dtype=np.str_))

@@ -1,6 +1,6 @@
 //! The engine's throughput harness: env-steps per second of the engine alone, the stepping
 //! loop in Rust (no Python per step), default physics (10 RK4 substeps per step), constant
-//! mid-range damping, autoresets included.
+//! mid-range commands, autoresets included.
 //!
 //! `cargo run --release -p env-core --bin throughput -- [model] [num_envs] [threads] [steps]`
 //! prints one line `<model> car, N = <n>, <threads> threads: <rate> env-steps/s`;
@@ -8,7 +8,8 @@
 //!
 //! `throughput --realism ...` steps with every realism option on: measurement noise on the five
 //! sensor signals of every corner, a delay of 2 control steps and the asymmetric damper (the
-//! realism issue's throughput target is against the default, same run).
+//! realism issue's throughput target is against the default, same run); with `--mr` the MR
+//! damper in place of the asymmetric one (`--mr` alone: the MR damper only).
 //!
 //! `throughput --ops [model]` prints instead the floating-point operations per sub-environment
 //! and physics substep: a first line `substeps <n>` (physics substeps per control step), then
@@ -35,11 +36,11 @@ fn engine_throughput(
     let actions: Vec<f32> = (0..n_envs)
         .flat_map(|_| {
             (0..w).map(|k| {
-                let a = config.params.axle_of_wheel(k);
+                let (low, high) = config.options.command_range(&config.params, k);
                 if config.normalize_actions {
                     0.0
                 } else {
-                    (0.5 * (a.c_min + a.c_max)) as f32
+                    (0.5 * (low + high)) as f32
                 }
             })
         })
@@ -59,12 +60,14 @@ fn main() {
     let mut args: Vec<String> = std::env::args().collect();
     let ops = args.iter().any(|a| a == "--ops");
     let realism = args.iter().any(|a| a == "--realism");
-    args.retain(|a| a != "--ops" && a != "--realism");
+    let mr = args.iter().any(|a| a == "--mr");
+    args.retain(|a| a != "--ops" && a != "--realism" && a != "--mr");
     let model = ModelKind::parse(args.get(1).map(String::as_str).unwrap_or("half")).expect("model");
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1024);
     let threads: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(2);
     let steps: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(200);
-    let keywords = if realism {
+    let damper = if mr { "mr" } else { "asymmetric" };
+    let mut keywords = if realism {
         let noise = SENSOR_SIGNALS
             .iter()
             .map(|(signal, _, _)| (signal.to_string(), 1e-3))
@@ -72,14 +75,14 @@ fn main() {
         vec![
             ("observation_noise".to_string(), Value::Map(noise)),
             ("observation_delay".to_string(), Value::Int(2)),
-            (
-                "damper_model".to_string(),
-                Value::Str("asymmetric".to_string()),
-            ),
+            ("damper_model".to_string(), Value::Str(damper.to_string())),
         ]
     } else {
         vec![]
     };
+    if mr && !realism {
+        keywords.push(("damper_model".to_string(), Value::Str("mr".to_string())));
+    }
     let config =
         EnvConfig::from_keywords(model, EnvKind::Vector, keywords, AutoresetMode::NextStep)
             .expect("config")
