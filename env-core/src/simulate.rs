@@ -244,11 +244,12 @@ fn run<const W: usize, const S: usize>(
         let held = damper.respond(&mut coefficient, &command);
         // The MR damper's force over the step: its viscous coefficient and held force, from
         // the voltage held; the other dampers' coefficient as it is.
-        let (viscous, mr_held) = match &car.options.mr {
-            Some(mr) => {
+        let fields = car.options.mr.map(|mr| held.map(|u| mr.field(u)));
+        let (viscous, mr_held) = match (&car.options.mr, &fields) {
+            (Some(mr), Some(fields)) => {
                 let terms: [(f64, f64); W] = std::array::from_fn(|w| {
                     mr.force_terms(
-                        held[w],
+                        &fields[w],
                         mr_state.hysteresis[w],
                         mr_state.internal_displacement[w],
                         kin.stroke[w],
@@ -256,7 +257,7 @@ fn run<const W: usize, const S: usize>(
                 });
                 (terms.map(|t| t.0), Some(terms.map(|t| t.1)))
             }
-            None => (held, None),
+            _ => (held, None),
         };
         let mut out = Outputs::zeroed();
         let k1 = match &mr_held {
@@ -306,11 +307,11 @@ fn run<const W: usize, const S: usize>(
                     }
                 },
             );
-            if let Some(mr) = &car.options.mr {
+            if let (Some(mr), Some(fields)) = (&car.options.mr, &fields) {
                 let end = car.kinematics(&state).stroke;
                 for w in 0..W {
                     mr.advance(
-                        held[w],
+                        &fields[w],
                         &mut mr_state.hysteresis[w],
                         &mut mr_state.internal_displacement[w],
                         kin.stroke[w],

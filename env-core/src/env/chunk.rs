@@ -12,7 +12,7 @@ use crate::integrate::{StageTime, rk4_advance};
 use crate::metrics::Accumulator;
 use crate::real::Real;
 use crate::road::SynthScratch;
-use crate::vehicle::{MrState, Outputs, Vehicle};
+use crate::vehicle::{MrField, MrState, Outputs, Vehicle};
 
 #[derive(Clone, Debug)]
 pub(super) struct Chunk<const W: usize, const S: usize> {
@@ -96,7 +96,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         for w in 0..W {
             let stroke = shared.car.wheel_kinematics(&self.state, w).stroke;
             (viscous[w], held[w]) = mr.force_terms(
-                voltage[w],
+                &mr.field(voltage[w]),
                 self.mr.hysteresis[w],
                 self.mr.internal_displacement[w],
                 stroke,
@@ -381,10 +381,17 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             // The MR damper's force over the step: its viscous coefficient in place of the
             // coefficient, and its held force.
             let (mut coefficient, mut mr_held, mut stroke_start) = (held, [zero; W], [zero; W]);
-            if MR {
-                (coefficient, mr_held) = self.mr_terms(shared, &held);
+            let mut fields = [MrField::zero(); W];
+            if let (true, Some(mr)) = (MR, &shared.car.options.mr) {
                 for w in 0..W {
                     stroke_start[w] = shared.car.wheel_kinematics(&self.state, w).stroke;
+                    fields[w] = mr.field(held[w]);
+                    (coefficient[w], mr_held[w]) = mr.force_terms(
+                        &fields[w],
+                        self.mr.hysteresis[w],
+                        self.mr.internal_displacement[w],
+                        stroke_start[w],
+                    );
                 }
             }
             let k1 = if MR {
@@ -451,12 +458,11 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                     }
                 },
             );
-            if MR {
-                let mr = shared.car.options.mr.as_ref().expect("an MR damper");
+            if let (true, Some(mr)) = (MR, &shared.car.options.mr) {
                 for w in 0..W {
                     let stroke_end = shared.car.wheel_kinematics(&self.state, w).stroke;
                     mr.advance(
-                        held[w],
+                        &fields[w],
                         &mut self.mr.hysteresis[w],
                         &mut self.mr.internal_displacement[w],
                         stroke_start[w],

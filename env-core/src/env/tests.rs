@@ -76,7 +76,8 @@ fn scaled_rollout(
     engine.reset(Seeds::Base(1000), None, &mut b.obs).unwrap();
     let mut out = vec![(b.obs.clone(), vec![], vec![], vec![])];
     for step in 0..steps {
-        b.step(&mut engine, &scaled_actions(n, step, scale)).unwrap();
+        b.step(&mut engine, &scaled_actions(n, step, scale))
+            .unwrap();
         out.push((
             b.obs.clone(),
             b.reward.clone(),

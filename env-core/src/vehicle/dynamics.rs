@@ -900,7 +900,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         let mut c_max: [f64; W] = std::array::from_fn(|w| self.params.axle_of_wheel(w).c_max);
         if let Some(mr) = &self.options.mr {
             // The MR damper's viscous coefficient at either end of its voltage range.
-            let viscous = |u: f64| mr.force_terms(u, 0.0, 0.0, 0.0).0;
+            let viscous = |u: f64| mr.force_terms(&mr.field(u), 0.0, 0.0, 0.0).0;
             c_min = [viscous(0.0); W];
             c_max = [viscous(mr.voltage_max); W];
         }

@@ -8,9 +8,9 @@
 
 mod damper;
 mod dynamics;
-mod mr_damper;
 pub mod full_car;
 pub mod half_car;
+mod mr_damper;
 mod params;
 pub mod quarter_car;
 
@@ -18,7 +18,7 @@ pub use damper::Damper;
 #[cfg(test)]
 pub(crate) use dynamics::testing;
 pub use dynamics::{Kinematics, ModelOptions, Outputs, Vehicle};
-pub use mr_damper::{MrDamper, MrState, SPENCER_DRIVER_TAU};
+pub use mr_damper::{MrDamper, MrField, MrState, SPENCER_DRIVER_TAU};
 pub use params::{AxleParams, GRAVITY, VehicleParams};
 
 use crate::error::{Error, Result};

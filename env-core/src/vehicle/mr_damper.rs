@@ -63,6 +63,32 @@ pub struct MrDamper {
     pub force_scale: f64,
 }
 
+/// The voltage-dependent parameters at one voltage: the fluid's field.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MrField<T> {
+    /// c0 (N*s/m).
+    pub c0: T,
+    /// c1 (N*s/m).
+    pub c1: T,
+    /// alpha (N/m).
+    pub alpha: T,
+    /// 1 / (c0 + c1) (m/(N*s)).
+    pub inv_total: T,
+}
+
+impl<T: Real> MrField<T> {
+    /// Every parameter zero (a placeholder where there is no MR damper).
+    pub fn zero() -> Self {
+        let zero = T::splat(0.0);
+        Self {
+            c0: zero,
+            c1: zero,
+            alpha: zero,
+            inv_total: zero,
+        }
+    }
+}
+
 /// The hysteretic state of a model's `W` MR dampers.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MrState<T, const W: usize> {
@@ -81,6 +107,9 @@ impl<T: Real, const W: usize> MrState<T, W> {
         }
     }
 }
+
+/// Where tanh's [7/6] Pade approximant reaches 1 (and beyond which it exceeds it).
+const PADE_ONE: f64 = 4.971_786_858_527_728;
 
 /// The time constant of Spencer et al.'s current driver, 1/eta with eta = 190 1/s (s): the
 /// default `damper_tau` of the MR damper.
@@ -125,26 +154,35 @@ impl MrDamper {
         (self.a / (2.0 * self.gamma)).sqrt()
     }
 
-    /// The voltage-dependent parameters at voltage `u` (V): (c0, c1, alpha).
+    /// The voltage-dependent parameters at voltage `u` (V).
     #[inline(always)]
-    fn field<T: Real>(&self, u: T) -> (T, T, T) {
-        (
-            u * self.c0b + self.c0a,
-            u * self.c1b + self.c1a,
-            u * self.alpha_b + self.alpha_a,
-        )
+    pub fn field<T: Real>(&self, u: T) -> MrField<T> {
+        let c0 = u * self.c0b + self.c0a;
+        let c1 = u * self.c1b + self.c1a;
+        MrField {
+            c0,
+            c1,
+            alpha: u * self.alpha_b + self.alpha_a,
+            inv_total: T::splat(1.0) / (c0 + c1),
+        }
     }
 
-    /// The force's terms over a physics step at voltage `u` (V) from the state at its start,
-    /// with the stroke `stroke` (m) there: the viscous coefficient `c_eff` (N*s/m) and the
-    /// held force `F_h` (N), so that `F = c_eff V_rel + F_h` (the force equation with y'
+    /// The force's terms over a physics step in the field `field` from the state at its
+    /// start, with the stroke `stroke` (m) there: the viscous coefficient `c_eff` (N*s/m) and
+    /// the held force `F_h` (N), so that `F = c_eff V_rel + F_h` (the force equation with y'
     /// substituted, see the module's documentation).
     #[inline(always)]
-    pub fn force_terms<T: Real>(&self, u: T, hysteresis: T, internal: T, stroke: T) -> (T, T) {
-        let (c0, c1, alpha) = self.field(u);
-        let share = c1 / (c0 + c1);
-        let viscous = c0 * share;
-        let held = share * (alpha * hysteresis + (stroke - internal) * self.k0) + stroke * self.k1;
+    pub fn force_terms<T: Real>(
+        &self,
+        field: &MrField<T>,
+        hysteresis: T,
+        internal: T,
+        stroke: T,
+    ) -> (T, T) {
+        let share = field.c1 * field.inv_total;
+        let viscous = field.c0 * share;
+        let held =
+            share * (field.alpha * hysteresis + (stroke - internal) * self.k0) + stroke * self.k1;
         (viscous, held)
     }
 
@@ -152,24 +190,28 @@ impl MrDamper {
     /// (m/s) in the state (`hysteresis`, `internal`).
     #[inline(always)]
     pub fn force<T: Real>(&self, u: T, hysteresis: T, internal: T, stroke: T, velocity: T) -> T {
-        let (viscous, held) = self.force_terms(u, hysteresis, internal, stroke);
+        let (viscous, held) = self.force_terms(&self.field(u), hysteresis, internal, stroke);
         viscous * velocity + held
     }
 
-    /// Advance the hysteretic state of one damper over a physics step of `dt` seconds at
-    /// voltage `u` (V), the stroke moving linearly from `stroke_start` to `stroke_end` (m).
+    /// Advance the hysteretic state of one damper over a physics step of `dt` seconds in the
+    /// field `field`, the stroke moving linearly from `stroke_start` to `stroke_end` (m).
     #[inline(always)]
     pub fn advance<T: Real>(
         &self,
-        u: T,
+        field: &MrField<T>,
         hysteresis: &mut T,
         internal: &mut T,
         stroke_start: T,
         stroke_end: T,
         dt: f64,
     ) {
-        let (c0, c1, alpha) = self.field(u);
-        let inv_total = T::splat(1.0) / (c0 + c1);
+        let MrField {
+            c1,
+            alpha,
+            inv_total,
+            ..
+        } = *field;
         let h = dt / Self::SUBSTEPS as f64;
         let velocity = (stroke_end - stroke_start) * (1.0 / dt);
         let mut z = *hysteresis;
@@ -190,12 +232,13 @@ impl MrDamper {
     /// equation with n = 2 and gamma = beta, dz/ds = A - gamma z|z| sgn(ds) - beta z^2. Moving
     /// away from saturation (z ds < 0) it is dz/ds = A, a straight line, until z crosses zero;
     /// towards it (z ds >= 0), dz/ds = A - 2 gamma z^2, whose solution is
-    /// z = z_s tanh(artanh(z0 / z_s) + sqrt(2 gamma A) s), here by tanh's addition theorem
-    /// (tanh to within 4e-4 by its [5/4] Pade approximant, clamped at 1).
+    /// z = z_s tanh(artanh(z0 / z_s) + sqrt(2 gamma A) s), here by tanh's addition theorem,
+    /// tanh(a + b) = (tanh a + tanh b) / (1 + tanh a tanh b), with tanh b = P(b) / Q(b) its
+    /// [7/6] Pade approximant for b up to where that reaches 1 (b = 4.9718), and 1 beyond:
+    /// within 1e-4 of tanh everywhere, and one division in all.
     #[inline(always)]
     fn hysteresis_after<T: Real>(&self, z: T, ds: T) -> T {
         let zero = T::splat(0.0);
-        let one = T::splat(1.0);
         let saturation = self.saturation();
         // Mirror so that the motion is in +s: w = sgn(ds) z, distance d = |ds|.
         let negative = ds.lt(zero);
@@ -207,12 +250,15 @@ impl MrDamper {
         let w = w + straight * self.a;
         let rest = d - straight;
         // The saturating part, over the rest.
-        let x = rest * (2.0 * self.gamma * self.a).sqrt();
+        let x = (rest * (2.0 * self.gamma * self.a).sqrt()).min(T::splat(PADE_ONE));
         let x2 = x * x;
         let x4 = x2 * x2;
-        let t = (x * (x2 * 105.0 + x4 + 945.0) / (x2 * 420.0 + x4 * 15.0 + 945.0)).min(one);
+        let x6 = x4 * x2;
+        let p = x * (x2 * 17_325.0 + x4 * 378.0 + x6 + 135_135.0);
+        let q = x2 * 62_370.0 + x4 * 3_150.0 + x6 * 28.0 + 135_135.0;
+        // r = (r0 + p/q) / (1 + r0 p/q) = (r0 q + p) / (q + r0 p).
         let r0 = w * (1.0 / saturation);
-        let r = (r0 + t) / (r0 * t + 1.0);
+        let r = (r0 * q + p) / (r0 * p + q);
         let w = r * saturation;
         T::select(negative, -w, w)
     }
@@ -290,9 +336,12 @@ mod tests {
         for k in 0..steps {
             let t = k as f64 * dt;
             let (x, v) = stroke(t);
-            let (z, y) = (&mut state.hysteresis[0], &mut state.internal_displacement[0]);
+            let (z, y) = (
+                &mut state.hysteresis[0],
+                &mut state.internal_displacement[0],
+            );
             forces.push(damper.force(u, *z, *y, x, v));
-            damper.advance(u, z, y, x, stroke(t + dt).0, dt);
+            damper.advance(&damper.field(u), z, y, x, stroke(t + dt).0, dt);
         }
         forces
     }
@@ -301,13 +350,18 @@ mod tests {
     /// 0, 0.75, 1.5 and 2.25 V (their force-time, force-displacement and force-velocity
     /// figures). The engine's scheme at its physics step (1 ms) follows the fine reference
     /// solution of the published equations over the third cycle to 1 % of the peak force (it
-    /// is within 0.3-0.6 %).
+    /// is within 0.3-0.6 %; with 2 sub-steps of the hysteresis instead of 4, 1.9 %).
     #[test]
     fn the_scheme_follows_the_published_equations_on_spencers_test() {
         let damper = MrDamper::spencer_1997(1.0).unwrap();
         let omega = 2.0 * std::f64::consts::PI * 2.5;
         let amplitude = 0.015;
-        let stroke = |t: f64| (amplitude * (omega * t).sin(), amplitude * omega * (omega * t).cos());
+        let stroke = |t: f64| {
+            (
+                amplitude * (omega * t).sin(),
+                amplitude * omega * (omega * t).cos(),
+            )
+        };
         let dt = 1e-3;
         let steps = 1200;
         for u in [0.0, 0.75, 1.5, 2.25] {
@@ -315,11 +369,16 @@ mod tests {
             let reference = reference_force(&damper, u, stroke, &times);
             let ours = scheme_force(&damper, u, stroke, dt, steps);
             let cycle = 800..1200;
-            let peak = reference[cycle.clone()].iter().fold(0.0f64, |m, f| m.max(f.abs()));
+            let peak = reference[cycle.clone()]
+                .iter()
+                .fold(0.0f64, |m, f| m.max(f.abs()));
             let worst = cycle
                 .map(|k| (ours[k] - reference[k]).abs())
                 .fold(0.0f64, f64::max);
-            assert!(worst < 0.01 * peak, "{u} V: error {worst} N of peak {peak} N");
+            assert!(
+                worst < 0.01 * peak,
+                "{u} V: error {worst} N of peak {peak} N"
+            );
         }
     }
 
@@ -332,7 +391,12 @@ mod tests {
         let damper = MrDamper::spencer_1997(1.0).unwrap();
         let omega = 2.0 * std::f64::consts::PI * 2.5;
         let amplitude = 0.015;
-        let stroke = |t: f64| (amplitude * (omega * t).sin(), amplitude * omega * (omega * t).cos());
+        let stroke = |t: f64| {
+            (
+                amplitude * (omega * t).sin(),
+                amplitude * omega * (omega * t).cos(),
+            )
+        };
         let dt = 1e-4;
         // A period is 4000 steps; the third starts at step 8000 (omega t = 0).
         let sixth = 4000 / 6;
@@ -343,11 +407,17 @@ mod tests {
             // omega t = -60 and +60 degrees: the same velocity, half the peak.
             let accelerating = forces[12_000 - sixth];
             let decelerating = forces[8_000 + sixth];
-            assert!(decelerating - accelerating > 0.05 * peak, "{u} V: {accelerating} {decelerating}");
+            assert!(
+                decelerating - accelerating > 0.05 * peak,
+                "{u} V: {accelerating} {decelerating}"
+            );
             peaks.push(peak);
         }
         assert!(peaks.windows(2).all(|p| p[1] > p[0]), "{peaks:?}");
-        assert!((peaks[0] - 550.6).abs() < 5.0 && (peaks[3] - 1619.7).abs() < 15.0, "{peaks:?}");
+        assert!(
+            (peaks[0] - 550.6).abs() < 5.0 && (peaks[3] - 1619.7).abs() < 15.0,
+            "{peaks:?}"
+        );
     }
 
     #[test]
@@ -360,10 +430,22 @@ mod tests {
         // Unloading is linear with slope A until zero.
         let z = damper.hysteresis_after(zs, -1e-6);
         assert!((z - (zs - damper.a * 1e-6)).abs() < 1e-15);
-        // Loading from zero: z_s tanh(sqrt(2 gamma A) s), within the approximant's error.
-        for s in [1e-5, 3e-5, 1e-4, 3e-4] {
-            let exact = zs * ((2.0 * damper.gamma * damper.a).sqrt() * s).tanh();
-            assert!((damper.hysteresis_after(0.0f64, s) - exact).abs() < 4e-4 * zs, "{s}");
+        // Loading: z_s tanh(artanh(z0 / z_s) + sqrt(2 gamma A) s), within the approximant's
+        // error, over arguments across the approximant's range and beyond.
+        let rate = (2.0 * damper.gamma * damper.a).sqrt();
+        for z0 in [0.0, 0.4 * zs, -0.3 * zs] {
+            for x in [0.05, 0.5, 1.0, 2.0, 3.5, 4.9, 5.0, 8.0] {
+                let s = x / rate;
+                // Negative z first rises linearly with slope A to zero, then saturates.
+                let start = if z0 < 0.0 { -z0 / damper.a } else { 0.0 };
+                let exact = if s < start {
+                    z0 + damper.a * s
+                } else {
+                    zs * ((z0.max(0.0) / zs).atanh() + rate * (s - start)).tanh()
+                };
+                let z = damper.hysteresis_after(z0, s);
+                assert!((z - exact).abs() < 1e-4 * zs, "{z0} {x}: {z} vs {exact}");
+            }
         }
         // Zero displacement leaves it unchanged.
         assert_eq!(damper.hysteresis_after(0.3 * zs, 0.0), 0.3 * zs);
