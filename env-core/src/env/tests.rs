@@ -55,15 +55,6 @@ fn mr() -> Vec<(String, config::Value)> {
     vec![("damper_model".to_string(), config::Value::Str("mr".into()))]
 }
 
-fn rollout(
-    config: &EnvConfig,
-    n: usize,
-    threads: usize,
-    steps: usize,
-) -> Vec<(Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>)> {
-    scaled_rollout(config, n, threads, steps, 1.0)
-}
-
 fn scaled_rollout(
     config: &EnvConfig,
     n: usize,
