@@ -37,7 +37,8 @@ SENSOR_NOISE = {
 #: see noisy ones).
 NOISE_BY_UNIT = {"m": 5e-4, "m/s": 0.01, "rad": 5e-4, "rad/s": 0.01}
 #: The MR damper's force scale: half the published damper's forces, so that at 2.25 V and
-#: 0.5 m/s it exerts about what the thesis' damper does at c_max (1.4 kN at the front).
+#: 0.5 m/s it exerts about what the thesis' damper does at c_max (1.3 kN against 1.4 kN at the
+#: front); at 0 V it exerts 0.57 kN there, where c_min gives 0.13 kN.
 MR_FORCE_SCALE = 0.5
 
 
