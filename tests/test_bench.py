@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from suspension_gym import bench
+from suspension_gym import HALF_CAR_ID, bench
 
 
 def fake_results(model: str, vector_rate: float) -> dict:
@@ -163,3 +163,20 @@ def test_without_a_checkout_the_cli_says_so_plainly(monkeypatch, capsys):
         bench.main(["--model", "quarter", "--sizes", "16", "--repeats", "1", "--seconds", "0.05", "--no-numba"])
     assert exit_info.value.code == 2
     assert "need the repository checkout" in capsys.readouterr().err
+
+
+def test_the_realism_comparison_runs_every_option_against_the_default(capsys):
+    """``python -m suspension_gym.bench --realism``: the native vector env with sensor noise, the
+    delay and the MR damper against the default, paired; the verdict is printed, not asserted
+    (timing goals are checked by the benchmark scripts, never by tests)."""
+    import gymnasium as gym
+
+    env = gym.make_vec(HALF_CAR_ID, num_envs=2, vectorization_mode="vector_entry_point", **bench.REALISM_KWARGS)
+    assert env.get_attr("damper_model") == ("mr", "mr")
+    assert env.single_action_space.high.tolist() == [2.25, 2.25]
+    result = bench.realism_ratio("half", 16, 2, 0.02, 2)
+    assert len(result["pairs"]) == 2 and all(d > 0 and r > 0 for d, r in result["pairs"])
+    assert result["ratio"] == pytest.approx(np.median([r / d for d, r in result["pairs"]]))
+    assert bench.main(["--realism", "--repeats", "1", "--seconds", "0.02", "--sizes", "16"]) == 0
+    out = capsys.readouterr().out
+    assert "N = 16, 2 threads" in out and "median paired ratio" in out and "target 0.70" in out

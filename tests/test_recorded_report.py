@@ -1,8 +1,8 @@
 """The recorded benchmark reports are what the code produces: the whole suite (every law at its
 thesis and its tuned gains, the shipped agent, the clairvoyant bounds looked up in the recorded
 cache) rerun gives the recorded tables bit for bit, for the half car (``baselines/results``) and
-the full car (``baselines/results/full_car``), the robustness section's tables included. A change of behaviour must come with regenerated
-reports (``python -m suspension_gym.benchmark --out baselines/results`` and
+the full car (``baselines/results/full_car``), the robustness section's tables included. A change
+of behaviour must come with regenerated reports (``python -m suspension_gym.benchmark --out baselines/results`` and
 ``... --model full --out baselines/results/full_car``)."""
 
 from __future__ import annotations

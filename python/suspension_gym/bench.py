@@ -37,6 +37,7 @@ import gymnasium as gym
 import numpy as np
 
 from . import ENV_IDS
+from .robustness import SENSOR_NOISE
 
 SIZES = (1, 16, 256, 1024, 4096)
 THREADS = (1, 2)
@@ -105,12 +106,15 @@ def render_frame_ms(env_id: str, frames: int = 300) -> float | None:
     return 1e3 * total / frames
 
 
-def vector_env_rate(env_id: str, n: int, threads: int, seconds: float, mode: str = "vector_entry_point") -> float:
+def vector_env_rate(
+    env_id: str, n: int, threads: int, seconds: float, mode: str = "vector_entry_point", env_kwargs: dict | None = None
+) -> float:
+    kwargs = env_kwargs or {}
     if mode == "sync":
-        venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync")
+        venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync", **kwargs)
         guess = 250_000
     else:
-        venv = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, num_threads=threads)
+        venv = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, num_threads=threads, **kwargs)
         guess = 3_000_000 * threads if n >= 256 else 300_000 * n
     venv.reset(seed=0)
     single = venv.single_action_space
@@ -125,6 +129,33 @@ def vector_env_rate(env_id: str, n: int, threads: int, seconds: float, mode: str
     rate = steps * n / (time.perf_counter() - start)
     venv.close()
     return rate
+
+
+#: Every realism option on (``--realism``): noise on every sensor signal at the benchmark's
+#: robustness levels, a measurement delay of 2 control steps and the MR damper.
+REALISM_KWARGS: dict = {"observation_noise": dict(SENSOR_NOISE), "observation_delay": 2, "damper_model": "mr"}
+#: The realism target: with every option on, at least this fraction of the default's rate.
+REALISM_TARGET = 0.70
+
+
+def realism_ratio(model: str, n: int, threads: int, seconds: float, repeats: int) -> dict:
+    """The native vector env's env-steps/s with the default physics and with every realism
+    option on (:data:`REALISM_KWARGS`), alternating repetition by repetition; the median of each
+    and the median of the paired ratios."""
+    env_id = ENV_IDS[model]
+    pairs = [
+        (
+            vector_env_rate(env_id, n, threads, seconds),
+            vector_env_rate(env_id, n, threads, seconds, env_kwargs=REALISM_KWARGS),
+        )
+        for _ in range(repeats)
+    ]
+    return {
+        "default": statistics.median(d for d, _ in pairs),
+        "realism": statistics.median(r for _, r in pairs),
+        "ratio": statistics.median(r / d for d, r in pairs),
+        "pairs": pairs,
+    }
 
 
 def numba_loop_available() -> bool:
@@ -558,6 +589,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--profile", action="store_true", help="also record where the engine's time goes (perf record; Debian's linux-perf)"
     )
+    parser.add_argument(
+        "--realism",
+        action="store_true",
+        help="instead, the native vector env at N = 1024 on 2 threads with every realism option on (sensor noise, "
+        f"a delay of 2 steps, the MR damper) against the default, alternating; target >= {REALISM_TARGET:.0%}",
+    )
     args = parser.parse_args(argv)
     if args.profile and not profile_available():
         parser.error("--profile needs perf and addr2line, allowed to record (apt install linux-perf binutils)")
@@ -567,6 +604,15 @@ def main(argv: list[str] | None = None) -> int:
         repeats, seconds, sizes = 3, 0.2, (1, 16, 256, 1024)
     if args.sizes:
         sizes = args.sizes
+    if args.realism:
+        n = sizes[-1] if args.sizes else 1024
+        r = realism_ratio(args.model, n, 2, seconds, repeats)
+        verdict = "met" if r["ratio"] >= REALISM_TARGET else "NOT met"
+        print(
+            f"native vector env, {args.model} car, N = {n}, 2 threads: default {_fmt(r['default'])}, every realism option "
+            f"{_fmt(r['realism'])} env-steps/s; median paired ratio {r['ratio']:.2f} (target {REALISM_TARGET:.2f}: {verdict})"
+        )
+        return 0
     try:
         results = run(
             args.model,
