@@ -82,3 +82,29 @@ def test_the_results_at_a_glance_are_the_recorded_ones():
     beat = sorted(name for name in baselines.NAMES if recorded[name] > recorded["passive"])
     sentence = re.search(r"On the suite's reward only (.*?) beat passive", README, flags=re.S).group(1)
     assert sorted(re.findall(r"`(\w+)`", sentence)) == beat
+
+
+def test_the_robustness_at_a_glance_is_the_recorded_one():
+    glance = " ".join(README.split("## Results at a glance")[1].split("\n## ")[0].split())
+    with open(ROOT / "baselines" / "results" / "robustness.csv") as f:
+        rows = {(r["policy"], r["variant"]): r for r in csv.DictReader(f)}
+
+    def mean(policy, variant):
+        return round(float(rows[(policy, variant)]["mean_return"]), 1)
+
+    fall = re.search(r"tuned clipped LQR falls from (-\d+\.\d) to (-\d+\.\d)", glance)
+    assert (float(fall.group(1)), float(fall.group(2))) == (
+        mean("clipped_lqr:tuned", "nominal"),
+        mean("clipped_lqr:tuned", "delay"),
+    )
+    passive = float(re.search(r"behind the tuned passive damper \((-\d+\.\d)\)", glance).group(1))
+    assert passive == mean("passive:tuned", "delay") and passive > mean("clipped_lqr:tuned", "delay")
+    for agent in ("agent:cmaes_residual_lqr_half_car", "agent:cmaes_residual_lqg_half_car"):
+        assert mean(agent, "delay") < passive, agent
+    noise = [abs(float(r["change_pct"])) for (_, v), r in rows.items() if v == "noise"]
+    assert "at most 1 %" in glance and round(max(noise), 1) <= 1.0
+    lag = [float(rows[(p, "lag")]["change_pct"]) for p in ("clipped_lqr:tuned", "clipped_lqg:tuned")]
+    assert "lag costs them 6-7 %" in glance and all(6.0 <= round(x) <= 7.0 for x in lag)
+    best = float(re.search(r"clipped LQR stays the best \((-\d+\.\d)\)", glance).group(1))
+    mr = {p: float(r["mean_return"]) for (p, v), r in rows.items() if v == "mr" and not r["refused"]}
+    assert best == mean("clipped_lqr:tuned", "mr") and max(mr, key=mr.__getitem__) == "clipped_lqr:tuned"
