@@ -79,8 +79,9 @@ def test_the_force_in_a_vehicle_run_is_the_published_models(model, controller, s
         voltage = np.interp(viscous[:, w], c0 * c1 / (c0 + c1), grid)
         reference = spencer_force(t, stroke[:, w], voltage, scale)
         peak = np.abs(reference).max()
-        # The engine holds the hysteretic states over each 0.2 ms step.
-        assert np.abs(force[:, w] - reference).max() < 0.02 * peak, (w, peak)
+        # The engine holds the hysteretic states over each 0.2 ms step: within 0.02-0.06 % of
+        # the peak here.
+        assert np.abs(force[:, w] - reference).max() < 0.005 * peak, (w, peak)
         # A hysteretic force: not a function of the stroke velocity alone.
         assert np.abs(force[:, w] - viscous[:, w] * np.asarray(run["stroke_velocity"])[:, w]).max() > 0.05 * peak
         if controller == "skyhook_on_off":
