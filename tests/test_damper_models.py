@@ -26,30 +26,42 @@ def test_the_asymmetric_force_and_the_inverse_give_the_law_its_coefficient(model
     effective = np.where(v < 0, ratio * command, command)
     np.testing.assert_allclose(force[moving], (effective * v)[moving], rtol=1e-12)
     assert np.all(force * v >= 0)
-    # The passive law wants its c_sky both ways: the inverse commands c_sky / ratio in
-    # compression, which the damper delivers where it is within c_max, else saturates at c_max.
+    # The passive law holds one command, its c_sky (a passive asymmetric damper): c_sky in
+    # rebound, ratio x c_sky in compression.
     c_passive = np.asarray(linear["damping"])[0]
-    c_max = gym.make(f"suspension_gym/SemiActive{model.capitalize()}Car-v0").action_space.high.astype(float)
-    wanted_in_compression = np.minimum(c_passive / ratio, c_max) * ratio
-    expected = np.where(v < 0, wanted_in_compression, c_passive)
+    np.testing.assert_array_equal(command, np.broadcast_to(c_passive, command.shape))
+    expected = np.where(v < 0, ratio * c_passive, c_passive)
     np.testing.assert_allclose((force / np.where(moving, v, 1.0))[moving], np.broadcast_to(expected, v.shape)[moving], rtol=1e-9)
     assert np.any(v[moving] < 0) and np.any(v[moving] > 0)
+    # A semi-active law gets the coefficient it wants through the inverse: its command over the
+    # ratio in compression, where that is within c_max.
+    sky = suspension_gym.simulate(controller="skyhook_continuous", damper_model="asymmetric", compression_ratio=ratio, **kwargs)
+    v, force, command = (np.asarray(sky[k]) for k in ("stroke_velocity", "damper_force", "damping"))
+    c_max = gym.make(f"suspension_gym/SemiActive{model.capitalize()}Car-v0").action_space.high.astype(float)
+    inverted = moving & (v < 0) & (command < c_max) & (command > 0)
+    assert inverted.any()
+    np.testing.assert_allclose(force[inverted], (ratio * command * v)[inverted], rtol=1e-12)
 
 
 def test_a_policy_commands_the_inverse_in_compression():
     env = gym.make(HALF_CAR_ID, damper_model="asymmetric", compression_ratio=0.5)
     assert env.unwrapped.compression_ratio == 0.5
-    policy = baselines.make("passive", env)
     names = env.unwrapped.observation_names
     obs = np.zeros(len(names), dtype=np.float32)
-    c_sky = policy(obs)  # at rest: the coefficient itself
-    obs[names.index("stroke_velocity_front")] = -0.1
-    obs[names.index("stroke_velocity_rear")] = 0.1
-    action = policy(obs)
-    assert action[0] == pytest.approx(min(2 * c_sky[0], env.action_space.high[0]))
-    assert action[1] == pytest.approx(c_sky[1])
-    linear = baselines.make("passive", gym.make(HALF_CAR_ID))
-    np.testing.assert_array_equal(linear(obs), c_sky)
+    # Continuous skyhook wants c_sky V_abs / V_rel = c_sky / 2 at both dampers, the front in
+    # compression (commanded over the ratio), the rear in rebound.
+    obs[names.index("body_velocity_front")] = -0.1
+    obs[names.index("stroke_velocity_front")] = -0.2
+    obs[names.index("body_velocity_rear")] = 0.1
+    obs[names.index("stroke_velocity_rear")] = 0.2
+    linear = baselines.make("skyhook_continuous", gym.make(HALF_CAR_ID))(obs)
+    action = baselines.make("skyhook_continuous", env)(obs)
+    assert action[0] == pytest.approx(2 * linear[0]) and action[1] == pytest.approx(linear[1])
+    c_sky = baselines.thesis_gains("skyhook_continuous", env)
+    assert linear[0] == pytest.approx(c_sky["c_sky_front"] / 2)
+    # The passive law holds its coefficient whatever the stroke does (a passive asymmetric damper).
+    passive = baselines.make("passive", env)
+    np.testing.assert_array_equal(passive(obs), passive(np.zeros_like(obs)))
 
 
 @pytest.mark.parametrize("env_id", [QUARTER_CAR_ID, HALF_CAR_ID, FULL_CAR_ID])

@@ -1,7 +1,8 @@
 """The magnetorheological damper (``damper_model="mr"``): Spencer et al.'s (1997) modified Bouc-Wen
 model. Its force in a whole-vehicle run equals the published equations integrated independently
 here (scipy, on the run's own stroke), its action is the voltage, its hysteresis is state (pickling),
-the laws reach it through the documented inverse, and what cannot model it refuses it by name.
+the laws reach it through the documented inverse (the passive law through one constant voltage), a
+damper too strong for the physics step is refused, and what cannot model it refuses it by name.
 
 The engine's own test (env-core, ``vehicle::mr_damper``) checks the scheme on Spencer et al.'s
 2.5 Hz, 1.5 cm test at 0, 0.75, 1.5 and 2.25 V against a fine integration of the same equations.
@@ -123,12 +124,43 @@ def test_a_pickled_env_keeps_the_hysteresis(env_id):
         assert one[1] == two[1]
 
 
-def _inverse(c, v, scale=1.0):
-    """Spencer's post-yield asymptote |F| = alpha(u) z_s + c0(u) |v| solved for u, clamped."""
+def _post_yield(u, v, scale=1.0):
+    """Spencer's force with z saturated and the springs neglected: c1/(c0+c1) (alpha z_s + c0 |v|)."""
     zs = np.sqrt(SPENCER["A"] / (SPENCER["gamma"] + SPENCER["beta"]))
-    at_zero = scale * (SPENCER["alpha_a"] * zs + SPENCER["c0a"] * abs(v))
-    per_volt = scale * (SPENCER["alpha_b"] * zs + SPENCER["c0b"] * abs(v))
-    return float(np.clip((c * abs(v) - at_zero) / per_volt, 0.0, VOLTAGE_MAX))
+    c0 = scale * (SPENCER["c0a"] + SPENCER["c0b"] * u)
+    c1 = scale * (SPENCER["c1a"] + SPENCER["c1b"] * u)
+    alpha = scale * (SPENCER["alpha_a"] + SPENCER["alpha_b"] * u)
+    return c1 / (c0 + c1) * (alpha * zs + c0 * abs(v))
+
+
+def _inverse(c, v, scale=1.0):
+    """The voltage whose post-yield force is c |v|, clamped to [0, 2.25] V (by bisection)."""
+    from scipy.optimize import brentq
+
+    wanted = c * abs(v)
+    if wanted <= _post_yield(0.0, v, scale):
+        return 0.0
+    if wanted >= _post_yield(VOLTAGE_MAX, v, scale):
+        return VOLTAGE_MAX
+    return brentq(lambda u: _post_yield(u, v, scale) - wanted, 0.0, VOLTAGE_MAX, xtol=1e-12)
+
+
+def test_the_passive_law_holds_one_voltage():
+    """A passive MR damper is one at a constant voltage: the passive law commands the voltage of its
+    coefficient at 0.5 m/s, whatever it measures (the inverse at each measured velocity would be a
+    semi-active law)."""
+    env = gym.make(HALF_CAR_ID, damper_model="mr", mr_force_scale=0.5)
+    names = env.unwrapped.observation_names
+    policy = baselines.make("passive", env)
+    c_sky = baselines.thesis_gains("passive", env)
+    expected = [_inverse(c_sky["c_sky_front"], 0.5, 0.5), _inverse(c_sky["c_sky_rear"], 0.5, 0.5)]
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        obs = rng.normal(0.0, 0.3, len(names)).astype(np.float32)
+        np.testing.assert_allclose(policy(obs), expected, rtol=1e-5)
+    run = suspension_gym.simulate(damper_model="mr", mr_force_scale=0.5, controller="passive", road_class="D", duration=0.5)
+    viscous = np.asarray(run["damping"])
+    assert np.all(viscous[10:] == viscous[-1])  # one voltage, after the driver's lag settles
 
 
 @pytest.mark.parametrize("normalize", [False, True])
@@ -199,3 +231,22 @@ def test_what_cannot_model_the_mr_damper_refuses_it_by_name():
 
     with pytest.raises(ValueError, match="damper_model.*clairvoyant"):
         bound.make_episode(HALF_CAR_ID, {"damper_model": "mr"}, 0)
+
+
+@pytest.mark.parametrize("env_id", [QUARTER_CAR_ID, HALF_CAR_ID])
+def test_a_damper_too_strong_for_the_step_is_refused_and_a_sized_one_converges(env_id):
+    """Before yield the MR damper acts with about c0 + c1, which the integrator sees a step late
+    (its hysteresis is held over each step): the stability check counts it, so a strong damper
+    asks for a smaller physics step, by name. Within the check, 1 ms gives the 0.1 ms result."""
+    with pytest.raises(ValueError, match="physics_dt.*too large"):
+        gym.make(env_id, damper_model="mr", mr_force_scale=10.0)
+    gym.make(env_id, damper_model="mr", mr_force_scale=10.0, physics_dt=2e-4)
+
+    def episode_return(physics_dt):
+        env = gym.make(env_id, damper_model="mr", mr_force_scale=2.0, physics_dt=physics_dt, road_class="D")
+        env.reset(seed=1)
+        high = env.action_space.high
+        return sum(env.step(high)[1] for _ in range(300))
+
+    coarse, fine = episode_return(1e-3), episode_return(1e-4)
+    assert abs(coarse - fine) < 0.005 * abs(fine)

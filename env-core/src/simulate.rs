@@ -234,8 +234,13 @@ fn run<const W: usize, const S: usize>(
             .controller
             .damping(&car, &constants, &signals, &state, &road0);
         // The command that makes the damper act with the coefficient the law wants.
+        let passive = config.controller.is_passive();
         let command = damper.clip(&std::array::from_fn(|w| {
-            car.command_for(wanted[w], kin.stroke_velocity[w])
+            if passive {
+                car.constant_command_for(wanted[w])
+            } else {
+                car.command_for(wanted[w], kin.stroke_velocity[w])
+            }
         }));
         if k == 0 {
             // The damper starts settled on the first command.

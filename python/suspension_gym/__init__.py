@@ -79,7 +79,7 @@ def simulate(**kwargs: Any) -> dict[str, Any]:
       ``compression_ratio`` (0.5) times it in compression, the law's wanted coefficient
       commanded over the ratio in compression; ``"mr"``: the magnetorheological damper of
       Spencer et al. 1997 (modified Bouc-Wen), the law's wanted coefficient commanded as the
-      voltage of its post-yield asymptote, forces times ``mr_force_scale`` (1), ``damper_tau``
+      voltage of its post-yield force (the passive law: one voltage), forces times ``mr_force_scale`` (1), ``damper_tau``
       then 1/190 s by default (their current driver)]
     - ``controller``: a law of :data:`suspension_gym.baselines.NAMES` [``"passive"``];
       ``controller_params``: dict, e.g. ``{"alpha": 0.85}`` for ``hybrid_sh_gh``;

@@ -249,7 +249,7 @@ class Policy:
         [c_min, c_max]; ``compression_ratio``: the env's asymmetric damper (its compression
         coefficient over the rebound one), whose command the policy inverts in compression;
         ``mr_force_scale``: the env's MR damper (``damper_model="mr"``), whose voltage the policy
-        commands for the law's coefficient (the inverse of its post-yield asymptote)."""
+        commands for the law's coefficient (the inverse of its post-yield force; the passive law holds one voltage)."""
     def act(self, observation: Any, episode_start: Any = None) -> _F32:
         """Actions for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``;
         ``episode_start`` (one bool per row, or one) restarts the flagged rows' filters (a

@@ -341,8 +341,10 @@ identified parameters, forces times `mr_force_scale`), whose action is its comma
 pickling), whose current driver is the lag `damper_tau` (default 1/190 s) and whose damping
 observation is the voltage in effect over 2.25 V. `damper_tau` lags every model's command.
 The baseline laws run on each: they decide a coefficient, and command what makes the damper act
-with it (over the ratio in compression; for the MR damper, the voltage of its post-yield
-asymptote `|F| = alpha(v) z_s + c0(v) |V_rel|`, clamped to [0, 2.25] V).
+with it (over the ratio in compression; for the MR damper, the voltage of its post-yield force
+`|F| = c1/(c0 + c1) (alpha(u) z_s + c0(u) |V_rel|)`, clamped to [0, 2.25] V); the passive law holds
+one command (its coefficient; for the MR damper that one's voltage at 0.5 m/s). With the MR damper,
+`observation_mode="full"` does not observe its hysteresis (z and the internal displacement).
 
 {_table(("Num", "Damper", "c_min (N*s/m)", "c_max (N*s/m)"), action_rows)}
 

@@ -45,6 +45,7 @@ from .serve import (
     ERROR_DOMAIN,
     FINAL_OBSERVATION_UID,
     OBSERVATION_UID,
+    OPTIONAL_PROPERTIES,
     PROCESS_METHOD,
     REASON_UNEXPECTED_KEYWORD,
     REWARD_UID,
@@ -391,8 +392,8 @@ class RemoteVectorEnv(gym.vector.VectorEnv):
             return tuple(array[i] for i in range(self.num_envs))
         if array.ndim == 0:
             value = array.item()
-        elif array.ndim == 1 and array.size == 0:
-            value = None  # the server's None (see serve.py)
+        elif name in OPTIONAL_PROPERTIES and array.size == 0:
+            value = None  # the server's None (see serve.OPTIONAL_PROPERTIES)
         elif array.dtype.kind == "U":
             value = tuple(str(x) for x in array)
         elif name in ("damping_bounds", "command_bounds"):

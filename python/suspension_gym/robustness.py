@@ -242,11 +242,15 @@ def section(result: Mapping[str, Any]) -> list[str]:
         "Every policy again with one realism option on at a time, over "
         f"{', '.join(result['conditions'])} (the benchmark's seeds: the same episodes for every policy and variant). "
         "Mean return over those episodes; in brackets the change of the penalty against the policy's own nominal "
-        "return (positive: worse) and its rank among the policies under that variant. An agent's action is read as "
-        "the damper's command (for the MR damper, a normalised action is the fraction of its voltage range); a law "
-        "commands what makes the damper act with the coefficient it wants. n/a: the policy refuses the variant "
-        "(the clipped LQG's filter models a damper of known coefficient, not the MR damper). Not run: randomised "
-        "vehicle parameters (payload), which the engine does not yet offer.",
+        "return (positive: worse) and its rank among the policies under that variant. Every policy keeps the gains "
+        "or weights it has at nominal (none is retuned for a variant). An agent's action is read as the damper's "
+        "command (for the MR damper, a normalised action is the fraction of its voltage range); a law commands what "
+        "makes the damper act with the coefficient it wants (the passive law: one command). The MR column changes "
+        "several things at once: the damper's force range (at 0 V it exerts more than the thesis' c_min, so laws "
+        "that command soft damping can gain), its driver's lag, its hysteresis and, for the agents, what their "
+        "action means. n/a: the policy refuses the variant (the clipped LQG's filter models a damper of known "
+        "coefficient, not the MR damper). The intervals of robustness.csv are of each mean, not of the paired "
+        "change. Not run: randomised vehicle parameters (payload), which the engine does not yet offer.",
         "",
     ]
     lines += [f"- `{v['name']}`: {v['description']}" for v in result["variants"]]

@@ -150,6 +150,8 @@ WORLD_SETTINGS = ("env_id", "num_envs", "seed")
 RESET_SETTINGS = ("seed", "reset_mask")
 RESET_WORLD_SETTINGS = ("seed",)
 #: Attributes of the vector env served as read-only properties (those the env has).
+#: Properties that may be None (served as an empty array, read back as None).
+OPTIONAL_PROPERTIES = ("mr_force_scale",)
 PROPERTY_ATTRIBUTES = (
     "model",
     "episode_steps",
@@ -634,7 +636,8 @@ class World:
             except AttributeError:
                 continue
             if value is None:
-                # None (e.g. mr_force_scale without the MR damper) travels as an empty array.
+                # None (an OPTIONAL_PROPERTIES one: mr_force_scale without the MR damper) travels
+                # as an empty array.
                 properties[name] = pack_array(np.zeros(0, dtype=np.float64))
             elif isinstance(value, dict):
                 properties[name] = {key: pack_array(np.asarray(v)) for key, v in value.items()}

@@ -99,6 +99,12 @@ impl Controller {
         }
     }
 
+    /// Whether it is the passive law (one constant coefficient per damper, whatever the signals):
+    /// its command is then constant too ([`crate::vehicle::Vehicle::constant_command_for`]).
+    pub fn is_passive(&self) -> bool {
+        matches!(self, Self::Law(law) if law.name() == "passive")
+    }
+
     /// Check the controller fits `model`.
     pub fn check_model(&self, model: crate::vehicle::ModelKind) -> crate::Result<()> {
         match self {

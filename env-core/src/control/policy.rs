@@ -360,9 +360,14 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
                         .damping(&estimator.car, &self.constants, &e, &[0.0; W])
                 }
             };
+            let passive = matches!(&self.law, TypedLaw::Controller(law) if law.is_passive());
             for w in 0..W {
-                let stroke_velocity = value(self.signal_index[w][1]);
-                action[w] = self.action(w, self.car.command_for(c[w], stroke_velocity));
+                let command = if passive {
+                    self.car.constant_command_for(c[w])
+                } else {
+                    self.car.command_for(c[w], value(self.signal_index[w][1]))
+                };
+                action[w] = self.action(w, command);
             }
         }
     }

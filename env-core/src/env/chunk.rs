@@ -40,7 +40,8 @@ pub struct Trace {
 /// Columns of a trace row: time (s), then, at the start of each physics step, heave (m), pitch
 /// (rad), heave acceleration (m/s^2), pitch acceleration (rad/s^2), and per wheel the wheel
 /// acceleration (m/s^2), body acceleration at the mount (m/s^2), stroke (m), stroke velocity
-/// (m/s), damping coefficient held (N*s/m), dynamic tyre force (N) and road height (m).
+/// (m/s), damping coefficient held (N*s/m; the MR damper's viscous coefficient c0 c1 / (c0 + c1)),
+/// dynamic tyre force (N) and road height (m).
 pub const TRACE_FIELDS: [&str; 5] = ["t", "heave", "pitch", "heave_acc", "pitch_acc"];
 /// Per-wheel columns of a trace row.
 pub const TRACE_WHEEL_FIELDS: [&str; 7] = [

@@ -17,6 +17,11 @@ use super::{ModelKind, MrDamper, VehicleParams};
 use crate::error::{Error, Result};
 use crate::real::Real;
 
+/// The stroke velocity (m/s) at which a constant command matches the constant coefficient a
+/// passive law wants ([`Vehicle::constant_command_for`]): about what a damper sees on rough
+/// roads.
+pub const PASSIVE_REFERENCE_STROKE_VELOCITY: f64 = 0.5;
+
 /// Options of the physical model beyond the thesis' linear one.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ModelOptions {
@@ -420,6 +425,16 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         } else {
             c
         }
+    }
+
+    /// The one constant command for a law that wants the constant coefficient `c` (N*s/m),
+    /// the passive damper: `c` itself (on the asymmetric damper the rebound coefficient, so it
+    /// acts with `compression_ratio * c` in compression, a passive asymmetric damper), and for
+    /// the MR damper the voltage of [`MrDamper::voltage_for`] at a stroke velocity of
+    /// [`PASSIVE_REFERENCE_STROKE_VELOCITY`] (a passive MR damper is one held at a constant
+    /// voltage; commanding the inverse at each measured velocity would be a semi-active law).
+    pub fn constant_command_for(&self, c: f64) -> f64 {
+        self.command_for(c, PASSIVE_REFERENCE_STROKE_VELOCITY)
     }
 
     /// The range of damper `w`'s command: [c_min, c_max] (N*s/m), or [0, voltage_max] (V)
@@ -899,10 +914,16 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         let mut c_min: [f64; W] = std::array::from_fn(|w| self.params.axle_of_wheel(w).c_min);
         let mut c_max: [f64; W] = std::array::from_fn(|w| self.params.axle_of_wheel(w).c_max);
         if let Some(mr) = &self.options.mr {
-            // The MR damper's viscous coefficient at either end of its voltage range.
+            // The MR damper: after yield its viscous coefficient, before yield (where the
+            // hysteresis is a stiff spring) about c0 + c1, which the integrator sees only a step
+            // late (the hysteretic states are held over each step): its stiffest mode.
             let viscous = |u: f64| mr.force_terms(&mr.field(u), 0.0, 0.0, 0.0).0;
+            let pre_yield = |u: f64| {
+                let field = mr.field(u);
+                field.c0 + field.c1
+            };
             c_min = [viscous(0.0); W];
-            c_max = [viscous(mr.voltage_max); W];
+            c_max = [pre_yield(mr.voltage_max); W];
         }
         let mut points = vec![[0.0; S]];
         if self.options.bump_stop_stiffness > 0.0 {

@@ -17,7 +17,7 @@ pub mod quarter_car;
 pub use damper::Damper;
 #[cfg(test)]
 pub(crate) use dynamics::testing;
-pub use dynamics::{Kinematics, ModelOptions, Outputs, Vehicle};
+pub use dynamics::{Kinematics, ModelOptions, Outputs, PASSIVE_REFERENCE_STROKE_VELOCITY, Vehicle};
 pub use mr_damper::{MrDamper, MrField, MrState, SPENCER_DRIVER_TAU};
 pub use params::{AxleParams, GRAVITY, VehicleParams};
 

@@ -263,17 +263,39 @@ impl MrDamper {
         T::select(negative, -w, w)
     }
 
+    /// The post-yield force (N) at voltage `u` (V) and stroke speed `speed` (m/s): with z
+    /// saturated and the springs k0, k1 neglected, the force equation with y' substituted gives
+    /// |F| = c1 / (c0 + c1) (alpha z_s + c0 |V_rel|).
+    pub fn post_yield_force(&self, u: f64, speed: f64) -> f64 {
+        let field = self.field(u);
+        field.c1 * field.inv_total * (field.alpha * self.saturation() + field.c0 * speed)
+    }
+
     /// The command voltage (V) that makes the damper act with coefficient `c` (N*s/m) at stroke
-    /// velocity `stroke_velocity` (m/s), i.e. exert c |V_rel|: the inverse of the model's
-    /// post-yield (Bingham) asymptote |F| = alpha(v) z_s + c0(v) |V_rel|, which is affine in the
-    /// voltage, clamped to [0, voltage_max]. At 0 V the damper already exerts
-    /// alpha_a z_s + c0a |V_rel|: a smaller wanted force gives 0 V.
+    /// velocity `stroke_velocity` (m/s), i.e. exert c |V_rel|: the inverse of its post-yield
+    /// force ([`Self::post_yield_force`]), clamped to [0, voltage_max]. At 0 V the damper
+    /// already exerts the post-yield force at 0 V: a smaller wanted force gives 0 V. (An
+    /// approximation: it neglects the springs k0 and k1, whose force grows over a long stroke,
+    /// and the hysteresis before yield.)
     pub fn voltage_for(&self, c: f64, stroke_velocity: f64) -> f64 {
         let speed = stroke_velocity.abs();
-        let saturation = self.saturation();
-        let at_zero = self.alpha_a * saturation + self.c0a * speed;
-        let per_volt = self.alpha_b * saturation + self.c0b * speed;
-        ((c * speed - at_zero) / per_volt).clamp(0.0, self.voltage_max)
+        let wanted = c * speed;
+        if !(wanted > self.post_yield_force(0.0, speed)) {
+            return 0.0;
+        }
+        // (c0 + c1) F = c1 (alpha z_s + c0 |V_rel|), each parameter affine in u: a quadratic
+        // a u^2 + b u + q = 0 with a > 0 and q < 0 here, whose positive root is the voltage.
+        let zs = self.saturation();
+        let (p, dp) = (
+            self.alpha_a * zs + self.c0a * speed,
+            self.alpha_b * zs + self.c0b * speed,
+        );
+        let (t0, t1) = (self.c0a + self.c1a, self.c0b + self.c1b);
+        let a = self.c1b * dp;
+        let b = self.c1a * dp + self.c1b * p - wanted * t1;
+        let q = self.c1a * p - wanted * t0;
+        let u = (-b + (b * b - 4.0 * a * q).sqrt()) / (2.0 * a);
+        u.clamp(0.0, self.voltage_max)
     }
 }
 
@@ -452,16 +474,47 @@ mod tests {
     }
 
     #[test]
-    fn the_inverse_hits_the_asymptote_and_saturates() {
+    fn the_inverse_hits_the_post_yield_force_and_saturates() {
         let damper = MrDamper::spencer_1997(1.0).unwrap();
-        let zs = damper.saturation();
-        let v = 0.3;
-        let u = 1.0;
-        let force = (damper.alpha_a + damper.alpha_b * u) * zs + (damper.c0a + damper.c0b * u) * v;
-        assert!((damper.voltage_for(force / v, v) - u).abs() < 1e-12);
-        assert!((damper.voltage_for(force / v, -v) - u).abs() < 1e-12);
-        assert_eq!(damper.voltage_for(0.0, v), 0.0);
-        assert_eq!(damper.voltage_for(1e9, v), damper.voltage_max);
+        for (u, v) in [(0.3, 0.3), (1.0, 0.3), (2.0, 0.05), (1.5, -0.8)] {
+            let force = damper.post_yield_force(u, f64::abs(v));
+            assert!(
+                (damper.voltage_for(force / f64::abs(v), v) - u).abs() < 1e-9,
+                "{u} {v}"
+            );
+        }
+        assert_eq!(damper.voltage_for(0.0, 0.3), 0.0);
+        assert_eq!(damper.voltage_for(1e9, 0.3), damper.voltage_max);
+        assert_eq!(damper.voltage_for(2000.0, 0.0), 0.0);
+    }
+
+    /// Driven as in Spencer et al.'s test (2.5 Hz, 1.5 cm: 0.236 m/s at the peak), at the
+    /// voltage the inverse gives for a coefficient, the damper exerts that coefficient times
+    /// the peak velocity there, to 5 % (the springs and the hysteresis the inverse neglects).
+    #[test]
+    fn the_damper_delivers_the_coefficient_it_was_commanded() {
+        let damper = MrDamper::spencer_1997(1.0).unwrap();
+        let omega = 2.0 * std::f64::consts::PI * 2.5;
+        let amplitude = 0.015;
+        let peak = amplitude * omega;
+        let stroke = |t: f64| {
+            (
+                amplitude * (omega * t).sin(),
+                amplitude * omega * (omega * t).cos(),
+            )
+        };
+        for c in [3_000.0, 4_500.0, 6_000.0] {
+            let u = damper.voltage_for(c, peak);
+            assert!(u > 0.0 && u < damper.voltage_max, "{c}: {u}");
+            // Step 8000 of 0.1 ms: the third cycle's peak velocity (omega t = 4 pi).
+            let forces = scheme_force(&damper, u, stroke, 1e-4, 8_001);
+            let delivered = forces[8_000];
+            assert!(
+                (delivered - c * peak).abs() < 0.05 * c * peak,
+                "{c}: {delivered} vs {}",
+                c * peak
+            );
+        }
     }
 
     #[test]
