@@ -101,6 +101,11 @@ def test_the_robustness_at_a_glance_is_the_recorded_one():
     assert passive == mean("passive:tuned", "delay") and passive > mean("clipped_lqr:tuned", "delay")
     for agent in ("agent:cmaes_residual_lqr_half_car", "agent:cmaes_residual_lqg_half_car"):
         assert mean(agent, "delay") < passive, agent
+    skyhook = [
+        p for p, v in rows if v == "delay" and p.startswith(("skyhook_", "hybrid_sh_", "mixed_sh_")) and p.endswith(":tuned")
+    ]
+    assert len(skyhook) == 6 and "skyhook-based laws 14-19 %" in glance
+    assert all(14.0 <= round(float(rows[(p, "delay")]["change_pct"])) <= 19.0 for p in skyhook)
     noise = [abs(float(r["change_pct"])) for (_, v), r in rows.items() if v == "noise"]
     assert "at most 1 %" in glance and round(max(noise), 1) <= 1.0
     lag = [float(rows[(p, "lag")]["change_pct"]) for p in ("clipped_lqr:tuned", "clipped_lqg:tuned")]
