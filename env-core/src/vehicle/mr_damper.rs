@@ -1,8 +1,8 @@
 //! The magnetorheological (MR) damper: the modified Bouc-Wen model of Spencer et al. (1997).
 //!
 //! B. F. Spencer Jr., S. J. Dyke, M. K. Sain and J. D. Carlson, "Phenomenological model for
-//! magnetorheological dampers", Journal of Engineering Mechanics 123(3), 230-238, 1997 (the model
-//! the thesis' ref. to Zhang et al. uses on a 7-DOF car). With `x` the damper's extension (here
+//! magnetorheological dampers", Journal of Engineering Mechanics 123(3), 230-238, 1997 (a
+//! modified Bouc-Wen model is what Zhang et al., cited in the thesis, use on a 7-DOF car). With `x` the damper's extension (here
 //! the stroke, positive in extension) and `F` the force it exerts against it (positive in
 //! extension, the sign of `F_d = c V_rel`):
 //!
@@ -34,6 +34,10 @@
 //!   (n = 2, gamma = beta) over the sub-step's relative displacement. That equation is stiff
 //!   (its rate reaches 5e4 1/s at 1 m/s), far beyond what an explicit step of 1 ms can follow;
 //!   its exact solution is unconditionally stable and keeps |z| within its saturation.
+//! - Before yield the hysteresis is a stiff spring and the damper acts with about c0 + c1,
+//!   which the integrator sees one step late: `Vehicle::max_stable_dt` counts that coefficient,
+//!   so a damper too strong for the physics step is refused (from `force_scale` 3 on the
+//!   default half car at 1 ms).
 
 use crate::error::{Error, Result};
 use crate::real::Real;
