@@ -199,10 +199,21 @@ def test_every_law_runs_on_the_mr_damper(env_id):
         policy = baselines.make(name, env)
         obs, _ = env.reset(seed=0)
         total = np.zeros(3)
+        commanded = []
         for _ in range(100):
-            obs, reward, *_ = env.step(policy.predict(obs)[0])
+            actions = policy.predict(obs)[0]
+            commanded.append(actions)
+            obs, reward, *_ = env.step(actions)
             total += reward
         assert np.all(np.isfinite(total)), name
+        commanded = np.asarray(commanded)
+        assert np.all((commanded >= 0.0) & (commanded <= VOLTAGE_MAX)), name
+        if name == "passive":
+            # One voltage per damper, whatever happens.
+            assert np.all(commanded == commanded[0]), name
+        elif name in ("skyhook_on_off", "groundhook_on_off", "clipped_lqr"):
+            # A semi-active law varies the voltage.
+            assert np.ptp(commanded, axis=0).max() > 0.1, name
         returns[name] = total.sum()
     # The laws command different voltages, so the runs differ.
     assert len(set(returns.values())) > len(returns) // 2
