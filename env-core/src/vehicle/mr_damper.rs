@@ -348,6 +348,19 @@ mod tests {
         forces
     }
 
+    /// Spencer et al.'s test stroke: 1.5 cm at 2.5 Hz.
+    const SPENCER_AMPLITUDE: f64 = 0.015;
+    const SPENCER_OMEGA: f64 = 2.0 * std::f64::consts::PI * 2.5;
+
+    /// The stroke (m) and its velocity (m/s) of Spencer et al.'s test at time `t` (s).
+    fn spencer_stroke(t: f64) -> (f64, f64) {
+        let phase = SPENCER_OMEGA * t;
+        (
+            SPENCER_AMPLITUDE * phase.sin(),
+            SPENCER_AMPLITUDE * SPENCER_OMEGA * phase.cos(),
+        )
+    }
+
     /// The scheme of the engine: the force at the start of each physics step of `dt` from the
     /// held states, then the states advanced over the step.
     fn scheme_force(
@@ -380,14 +393,7 @@ mod tests {
     #[test]
     fn the_scheme_follows_the_published_equations_on_spencers_test() {
         let damper = MrDamper::spencer_1997(1.0).unwrap();
-        let omega = 2.0 * std::f64::consts::PI * 2.5;
-        let amplitude = 0.015;
-        let stroke = |t: f64| {
-            (
-                amplitude * (omega * t).sin(),
-                amplitude * omega * (omega * t).cos(),
-            )
-        };
+        let stroke = spencer_stroke;
         let dt = 1e-3;
         let steps = 1200;
         for u in [0.0, 0.75, 1.5, 2.25] {
@@ -415,14 +421,7 @@ mod tests {
     #[test]
     fn the_loops_have_the_published_shape() {
         let damper = MrDamper::spencer_1997(1.0).unwrap();
-        let omega = 2.0 * std::f64::consts::PI * 2.5;
-        let amplitude = 0.015;
-        let stroke = |t: f64| {
-            (
-                amplitude * (omega * t).sin(),
-                amplitude * omega * (omega * t).cos(),
-            )
-        };
+        let stroke = spencer_stroke;
         let dt = 1e-4;
         // A period is 4000 steps; the third starts at step 8000 (omega t = 0).
         let sixth = 4000 / 6;
@@ -498,15 +497,8 @@ mod tests {
     #[test]
     fn the_damper_delivers_the_coefficient_it_was_commanded() {
         let damper = MrDamper::spencer_1997(1.0).unwrap();
-        let omega = 2.0 * std::f64::consts::PI * 2.5;
-        let amplitude = 0.015;
-        let peak = amplitude * omega;
-        let stroke = |t: f64| {
-            (
-                amplitude * (omega * t).sin(),
-                amplitude * omega * (omega * t).cos(),
-            )
-        };
+        let peak = SPENCER_AMPLITUDE * SPENCER_OMEGA;
+        let stroke = spencer_stroke;
         for c in [3_000.0, 4_500.0, 6_000.0] {
             let u = damper.voltage_for(c, peak);
             assert!(u > 0.0 && u < damper.voltage_max, "{c}: {u}");
