@@ -33,6 +33,9 @@ pub enum Value {
     Strs(Vec<String>),
     /// A mapping from names to numbers.
     Map(Vec<(String, f64)>),
+    /// A mapping from names to numbers or to sequences of numbers (a number is a sequence of
+    /// one).
+    MapOfFloats(Vec<(String, Vec<f64>)>),
 }
 
 impl Value {
@@ -45,7 +48,7 @@ impl Value {
             Self::Str(_) => "str",
             Self::Floats(_) => "sequence of numbers",
             Self::Strs(_) => "sequence of strings",
-            Self::Map(_) => "dict",
+            Self::Map(_) | Self::MapOfFloats(_) => "dict",
         }
     }
 }
@@ -246,6 +249,14 @@ pub const EPISODE_KEYWORDS: &[Keyword] = &[
         "speed_kmh_range",
         "-",
         "(low, high): a speed drawn uniformly at each reset (km/h)",
+    ),
+    keyword(
+        "param_ranges",
+        "{}",
+        "dict of vehicle parameters drawn uniformly at each reset, name -> (low, high): \
+         payload (kg added to the body), payload_position (m behind the CG; its shift follows), \
+         spring_stiffness, tire_stiffness, unsprung_mass (factors on every axle's value); the \
+         draws are in the reset info and the episode's values as param_<name>",
     ),
     keyword("control_dt", "0.01", "control period (s)"),
     keyword(
@@ -475,8 +486,39 @@ impl Kwargs {
         match self.take(name) {
             None => Ok(Vec::new()),
             Some(Value::Map(m)) => Ok(m),
+            Some(Value::MapOfFloats(m)) => {
+                let (key, _) = m.iter().find(|(_, v)| v.len() != 1).expect("a sequence");
+                Err(Error::invalid(
+                    format!("{name}[{key:?}]"),
+                    "must be a number, got a sequence",
+                ))
+            }
             Some(v) => Err(Self::type_error(name, "a dict of names to numbers", &v)),
         }
+    }
+
+    /// A dict of names to (low, high) ranges; a number is the range of one value.
+    pub fn ranges(&mut self, name: &'static str) -> Result<Vec<(String, f64, f64)>> {
+        let entries: Vec<(String, Vec<f64>)> = match self.take(name) {
+            None => return Ok(Vec::new()),
+            Some(Value::Map(m)) => m.into_iter().map(|(k, v)| (k, vec![v])).collect(),
+            Some(Value::MapOfFloats(m)) => m,
+            Some(v) => return Err(Self::type_error(name, "a dict of names to (low, high)", &v)),
+        };
+        entries
+            .into_iter()
+            .map(|(key, values)| match values[..] {
+                [value] => Ok((key, value, value)),
+                [low, high] => Ok((key, low, high)),
+                _ => Err(Error::invalid(
+                    format!("{name}[{key:?}]"),
+                    format!(
+                        "must be (low, high) or one number, got {} numbers",
+                        values.len()
+                    ),
+                )),
+            })
+            .collect()
     }
 
     /// A sequence of numbers.

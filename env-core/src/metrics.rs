@@ -9,7 +9,7 @@
 use realfft::RealFftPlanner;
 
 use crate::real::Real;
-use crate::vehicle::{BodyMotion, ModelKind, ModelShape, ModelVisitor, Outputs};
+use crate::vehicle::{BodyMotion, LaneConstants, ModelKind, ModelShape, ModelVisitor, Outputs};
 
 /// One second-order section y = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2) x.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -167,10 +167,6 @@ impl WkFilter {
 pub struct MetricConstants<const W: usize> {
     /// Sample interval (s).
     pub dt: f64,
-    /// 1 / static tyre load per wheel (1/N).
-    pub inv_static_load: [f64; W],
-    /// Static tyre load per wheel (N).
-    pub static_load: [f64; W],
     /// Suspension travel limit (m).
     pub travel_limit: f64,
     /// The discretised Wk weighting for `dt`.
@@ -243,7 +239,7 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
     }
 
     /// Add one sample: the outputs of an evaluation at the start of a step and the body heave,
-    /// pitch and roll there. Returns the sample's squares the reward is made of (in
+    /// pitch and roll there, with the vehicle's static tyre loads from `vehicle`. Returns the sample's squares the reward is made of (in
     /// `RewardWeights::NAMES` order): the Wk-weighted heave acceleration squared, the pitch and
     /// the roll acceleration squared, the sum over the wheels of the dynamic tyre load ratio
     /// squared, and the sum of the stroke squared (m^2).
@@ -251,6 +247,7 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
     pub fn push(
         &mut self,
         k: &MetricConstants<W>,
+        vehicle: &LaneConstants<T, W>,
         out: &Outputs<T, W>,
         heave: T,
         pitch: T,
@@ -285,12 +282,12 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
             let wa = out.wheel_acc[w];
             self.sum_wheel_acc_sq[w] += wa * wa;
             self.peak_wheel_acc[w] = self.peak_wheel_acc[w].max(wa.abs());
-            let ratio = out.tire_force[w] * k.inv_static_load[w];
+            let ratio = out.tire_force[w] * vehicle.inv_static_load[w];
             let ratio_sq = ratio * ratio;
             self.sum_tire_ratio_sq[w] += ratio_sq;
             tyre_sq += ratio_sq;
             self.liftoff_samples[w] +=
-                T::select(out.tire_force[w].le(T::splat(-k.static_load[w])), one, zero);
+                T::select(out.tire_force[w].le(-vehicle.static_load[w]), one, zero);
             let stroke = out.kinematics.stroke[w];
             let square = stroke * stroke;
             self.sum_stroke_sq[w] += square;

@@ -178,10 +178,9 @@ fn run<const W: usize, const S: usize>(
     let wheels = WheelTracks::<W>::of(&config.params);
     let road_at = |t: f64| profile.under_wheels(start + speed * t, &wheels);
 
+    let vehicle_constants = car.lane_constants::<f64>();
     let metric_constants = MetricConstants {
         dt,
-        inv_static_load: car.inv_static_load,
-        static_load: car.static_load,
         travel_limit: config.options.travel_limit,
         wk: WkFilter::new(dt),
     };
@@ -266,11 +265,14 @@ fn run<const W: usize, const S: usize>(
         };
         let mut out = Outputs::zeroed();
         let k1 = match &mr_held {
-            Some(h) => car.eval_into_hysteretic(&state, &viscous, h, &road0, &mut out),
+            Some(h) => {
+                car.eval_into_hysteretic(&vehicle_constants, &state, &viscous, h, &road0, &mut out)
+            }
             None => car.eval_into(&state, &held, &road0, &mut out),
         };
         accumulator.push(
             &metric_constants,
+            &vehicle_constants,
             &out,
             state[0],
             Vehicle::<W, S>::pitch_of(&state),
@@ -307,7 +309,13 @@ fn run<const W: usize, const S: usize>(
                         StageTime::End => t + dt,
                     };
                     match &mr_held {
-                        Some(h) => car.derivative_hysteretic(s, &viscous, h, &road_at(tt)),
+                        Some(h) => car.derivative_hysteretic(
+                            &vehicle_constants,
+                            s,
+                            &viscous,
+                            h,
+                            &road_at(tt),
+                        ),
                         None => car.derivative(s, &held, &road_at(tt)),
                     }
                 },

@@ -55,19 +55,27 @@ pub fn to_value(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Value> {
             let key: String = k.extract().map_err(|_| {
                 PyValueError::new_err(format!("invalid `{name}`: keys must be strings"))
             })?;
-            let value = match to_value(&key, &v)? {
-                Value::Float(x) => x,
-                Value::Int(i) => i as f64,
-                Value::Bool(b) => f64::from(u8::from(b)),
+            let values = match to_value(&key, &v)? {
+                Value::Float(x) => vec![x],
+                Value::Int(i) => vec![i as f64],
+                Value::Bool(b) => vec![f64::from(u8::from(b))],
+                Value::Floats(values) => values,
                 _ => {
                     return Err(PyValueError::new_err(format!(
-                        "invalid `{name}[{key:?}]`: must be a number"
+                        "invalid `{name}[{key:?}]`: must be a number or a sequence of numbers"
                     )));
                 }
             };
-            entries.push((key, value));
+            entries.push((key, values));
         }
-        return Ok(Value::Map(entries));
+        // Numbers only: a dict of numbers; with any sequence, a dict of sequences (the
+        // keyword that takes it says what it allows).
+        if entries.iter().all(|(_, v)| v.len() == 1) {
+            return Ok(Value::Map(
+                entries.into_iter().map(|(k, v)| (k, v[0])).collect(),
+            ));
+        }
+        return Ok(Value::MapOfFloats(entries));
     }
     if obj.cast::<PyList>().is_ok() || obj.cast::<PyTuple>().is_ok() || obj.hasattr("__array__")? {
         let items: Vec<Bound<'_, PyAny>> = obj.try_iter()?.collect::<PyResult<_>>()?;

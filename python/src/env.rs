@@ -3,7 +3,9 @@
 //! results written into the caller's numpy buffers). Both hold a core engine; the core does
 //! all parsing and validation.
 
-use numpy::{PyArray1, PyReadonlyArray1, PyReadwriteArray1, PyReadwriteArray2};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadwriteArray1, PyReadwriteArray2,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
@@ -177,6 +179,12 @@ impl SingleEngine {
         array(py, self.engine.state(0))
     }
 
+    /// The vehicle parameters drawn for this episode (`param_ranges`, in the order of
+    /// `facts().parameter_names`).
+    fn parameter_draws<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.engine.parameter_draws(0))
+    }
+
     /// Road heights (m) at `offsets` (m) from the front wheel (positive ahead), and the
     /// distance (m) the front wheel has travelled this episode.
     fn road_around<'py>(
@@ -274,6 +282,23 @@ impl VectorEngine {
     fn state<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
         check_index(&self.engine, index)?;
         Ok(array(py, self.engine.state(index)))
+    }
+
+    /// The vehicle parameters drawn for every sub-environment's episode (`param_ranges`),
+    /// N x len(`facts().parameter_names`) (NaN for a sub-environment not reset yet).
+    fn parameter_draws<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let n = self.engine.n_envs();
+        let width = self.engine.config().param_ranges.info_names().len();
+        let mut values = vec![f64::NAN; n * width];
+        for i in 0..n {
+            let draws = self.engine.parameter_draws(i);
+            if draws.len() == width {
+                values[i * width..(i + 1) * width].copy_from_slice(draws);
+            }
+        }
+        numpy::ndarray::Array2::from_shape_vec((n, width), values)
+            .expect("n x width values")
+            .into_pyarray(py)
     }
 
     /// Road heights (m) of sub-environment `index` at `offsets` (m) from its front wheel

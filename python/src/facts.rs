@@ -107,6 +107,9 @@ pub struct EnvFacts {
     pub info_names: Vec<String>,
     /// Whether each per-episode value is a count (reported as an integer).
     pub info_is_count: Vec<bool>,
+    /// Names of the vehicle parameters drawn at each reset (`param_ranges`), as they appear in
+    /// the reset info and the per-episode values.
+    pub parameter_names: Vec<String>,
     /// c_min per damper (N*s/m), front first.
     pub c_min: Vec<f64>,
     /// c_max per damper (N*s/m), front first.
@@ -159,6 +162,7 @@ impl EnvFacts {
             state_names: model.shape().state_names.to_vec(),
             info_names: config.info_names(),
             info_is_count: config.info_is_count(),
+            parameter_names: config.param_ranges.info_names(),
             c_min: axles.iter().map(|a| a.c_min).collect(),
             c_max: axles.iter().map(|a| a.c_max).collect(),
             command_min: (0..model.n_wheels())

@@ -91,6 +91,10 @@ class EnvFacts:
     def info_is_count(self) -> list[bool]:
         """Whether each per-episode value is a count (reported as an integer)."""
     @property
+    def parameter_names(self) -> list[str]:
+        """Names of the vehicle parameters drawn at each reset (``param_ranges``), as in the
+        reset info and the per-episode values."""
+    @property
     def c_min(self) -> list[float]:
         """Lowest damping coefficient per damper (N*s/m), front first."""
     @property
@@ -157,6 +161,9 @@ class SingleEngine:
         NaN/inf or wrongly shaped actions raise ``ValueError`` and change nothing."""
     def state(self) -> _F64:
         """The physical state vector."""
+    def parameter_draws(self) -> _F64:
+        """The vehicle parameters drawn for this episode (``param_ranges``), in the order of
+        ``facts().parameter_names``."""
     def road_around(self, offsets: list[float]) -> tuple[_F64, float]:
         """Road heights (m) at ``offsets`` (m) from the front wheel (positive ahead), and the
         distance (m) the front wheel has travelled this episode."""
@@ -190,6 +197,9 @@ class VectorEngine:
         """Worker threads."""
     def state(self, index: int) -> _F64:
         """The physical state vector of sub-environment ``index``."""
+    def parameter_draws(self) -> _F64:
+        """The vehicle parameters drawn for every sub-environment's episode (``param_ranges``),
+        N x len(``facts().parameter_names``), NaN for one not reset yet."""
     def road_around(self, index: int, offsets: list[float]) -> tuple[_F64, float]:
         """Road heights (m) of sub-environment ``index`` at ``offsets`` (m) from its front
         wheel, and the distance (m) its front wheel has travelled this episode."""

@@ -179,6 +179,12 @@ class EngineAttributes:
         """The per-episode values reported in ``info`` when an episode ends."""
         return tuple(self.facts.info_names)
 
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """The vehicle parameters drawn at each reset with ``param_ranges`` (``param_<name>``),
+        reported in the reset info and, at the end of an episode, among :attr:`info_names`."""
+        return tuple(self.facts.parameter_names)
+
 
 class SemiActiveSuspensionEnv(EngineAttributes, gym.Env):
     """A semi-active suspension; see the model classes for their documentation."""
@@ -216,7 +222,15 @@ class SemiActiveSuspensionEnv(EngineAttributes, gym.Env):
             self._last_obs = obs.copy()
             if self.render_mode == "human":
                 self.render()
-        return obs, {}
+        return obs, self.parameter_info()
+
+    def parameter_info(self) -> dict[str, float]:
+        """The vehicle parameters drawn for this episode with ``param_ranges``, by their
+        ``param_<name>`` names (empty without): what :meth:`reset` returns as its info."""
+        names = self.facts.parameter_names
+        if not names:
+            return {}
+        return {name: float(value) for name, value in zip(names, self._core.parameter_draws())}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Advance one control step. NaN/inf or wrongly shaped actions raise ``ValueError``

@@ -47,6 +47,7 @@ SUB_ENV_ATTRIBUTES = (
     "observation_names",
     "state_names",
     "info_names",
+    "parameter_names",
     "facts",
     "render_mode",
     "metadata",
@@ -116,6 +117,8 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
         self._truncations = np.zeros(num_envs, dtype=np.bool_)
         self._info = np.zeros((num_envs, len(self.info_names)), dtype=np.float64)
         self._info_mask = np.zeros(num_envs, dtype=np.bool_)
+        # Sub-environments whose episode ended at the last step (NEXT_STEP resets them at this one).
+        self._ended = np.zeros(num_envs, dtype=np.bool_)
 
     @property
     def num_threads(self) -> int:
@@ -163,9 +166,11 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
                 raise ValueError("invalid `reset_mask`: must select at least one sub-environment")
             mask = np.ascontiguousarray(mask)
         self._core.reset(self._obs, seed=seed, mask=mask)
+        self._ended[:] = False if mask is None else self._ended & ~mask
         if self.render_mode == "human":
             self.render()
-        return (self._obs.copy() if self.copy else self._obs), {}
+        reset = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask.copy()
+        return (self._obs.copy() if self.copy else self._obs), self._parameter_infos(reset)
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every sub-environment. NaN/inf or wrongly shaped actions raise ``ValueError``
@@ -181,6 +186,19 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
             self._final_obs,
         )
         infos: dict[str, Any] = self._episode_infos() if self._info_mask.any() else {}
+        if self.facts.parameter_names:
+            # The draws of the episodes that began in this step: with NEXT_STEP those that ended
+            # at the last one, with SAME_STEP those that ended now.
+            ended = self._terminations | self._truncations
+            if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+                began = self._ended.copy()
+            elif self.autoreset_mode == AutoresetMode.SAME_STEP:
+                began = ended.copy()
+            else:
+                began = np.zeros(self.num_envs, dtype=np.bool_)
+            self._ended = ended
+            if began.any():
+                infos.update(self._parameter_infos(began))
         if self.render_mode == "human":
             self.render()
         if self.copy:
@@ -220,6 +238,24 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
         if self._view is not None:
             self._view.close()
             self._view = None
+
+    def _parameter_infos(self, began: np.ndarray) -> dict[str, Any]:
+        """The vehicle parameters drawn (``param_ranges``) for the episodes that began where
+        ``began`` is set, as gymnasium's dict of arrays with ``_key`` masks (empty without)."""
+        names = self.facts.parameter_names
+        if not names:
+            return {}
+        draws = self._core.parameter_draws()
+        values: dict[str, Any] = {}
+        for j, name in enumerate(names):
+            values[name] = np.where(began, draws[:, j], 0.0)
+            values["_" + name] = began
+        return values
+
+    def parameter_draws(self) -> np.ndarray:
+        """The vehicle parameters drawn (``param_ranges``) for every sub-environment's current
+        episode, shape (num_envs, len(parameter_names)), in the order of ``parameter_names``."""
+        return self._core.parameter_draws()
 
     def _episode_infos(self) -> dict[str, Any]:
         """Gymnasium's dict of arrays with ``_key`` masks for the episodes that ended."""

@@ -429,6 +429,7 @@ impl<const W: usize, const S: usize> Episode<W, S> {
         let mut state = self.initial_state;
         let mut coefficient = self.initial_coefficient;
         let mut accumulator = Accumulator::<f64, W>::new();
+        let vehicle_constants = self.car.lane_constants::<f64>();
         let mut wk_state = WkState::<f64>::new();
         let mut result = ForwardResult {
             rewards: Vec::with_capacity(self.steps),
@@ -444,6 +445,7 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                 let (k1, out) = self.car.eval(&state, &held, &road0);
                 let squares = accumulator.push(
                     &self.metrics,
+                    &vehicle_constants,
                     &out,
                     state[0],
                     Vehicle::<W, S>::pitch_of(&state),
@@ -575,7 +577,7 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                 }
                 let mut out_bar = OutputAdjoint::ZERO;
                 for w in 0..W {
-                    let inv_load = self.metrics.inv_static_load[w];
+                    let inv_load = self.car.inv_static_load[w];
                     out_bar.tire_force[w] =
                         2.0 * g[TYRE] * (out.tire_force[w] * inv_load) * inv_load;
                     out_bar.stroke[w] = 2.0 * g[RewardWeights::TRAVEL] * out.kinematics.stroke[w];

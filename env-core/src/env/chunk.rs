@@ -12,7 +12,7 @@ use crate::integrate::{StageTime, rk4_advance};
 use crate::metrics::Accumulator;
 use crate::real::Real;
 use crate::road::SynthScratch;
-use crate::vehicle::{MrField, MrState, Outputs, Vehicle};
+use crate::vehicle::{LaneConstants, MrField, MrState, Outputs, Vehicle};
 
 #[derive(Clone, Debug)]
 pub(super) struct Chunk<const W: usize, const S: usize> {
@@ -22,6 +22,9 @@ pub(super) struct Chunk<const W: usize, const S: usize> {
     pub(super) coefficient: [L; W],
     /// The MR damper's hysteretic state (unused by the other dampers).
     pub(super) mr: MrState<L, W>,
+    /// Each lane's vehicle: the configuration's, or with `param_ranges` the one drawn for the
+    /// lane's episode.
+    pub(super) vehicle: LaneConstants<L, W>,
     pub(super) accumulator: Accumulator<L, W>,
     pub(super) slots: Vec<Slot>,
     /// A lane whose every substep is recorded, and its record.
@@ -74,11 +77,14 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let slot = &mut self.slots[lane];
         slot.begin_episode(shared, seed, scratch);
         let road: [f64; W] = slot.road.under_wheels(slot.front_start, &shared.wheels);
-        let rest = shared.car.equilibrium_on(&road);
+        let drawn = shared.drawn_vehicle(&slot.parameter_draws);
+        let car = drawn.as_ref().unwrap_or(&shared.car);
+        self.vehicle.set_lane(lane, car);
+        let rest = car.equilibrium_on(&road);
         for k in 0..S {
             self.state[k].set_lane(lane, rest[k]);
         }
-        let at_rest = shared.car.kinematics(&rest);
+        let at_rest = car.kinematics(&rest);
         for w in 0..W {
             self.coefficient[w].set_lane(lane, shared.damper.c_min[w]);
             self.mr.hysteresis[w].set_lane(lane, 0.0);
@@ -95,7 +101,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let mut viscous = [L::splat(0.0); W];
         let mut held = [L::splat(0.0); W];
         for w in 0..W {
-            let stroke = shared.car.wheel_kinematics(&self.state, w).stroke;
+            let stroke = Vehicle::wheel_kinematics_of(&self.vehicle, &self.state, w).stroke;
             (viscous[w], held[w]) = mr.force_terms(
                 &mr.field(voltage[w]),
                 self.mr.hysteresis[w],
@@ -121,11 +127,15 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             let (viscous, held) = self.mr_terms(shared, damping);
             shared
                 .car
-                .eval_into_hysteretic(&self.state, &viscous, &held, road, out);
+                .eval_into_hysteretic(&self.vehicle, &self.state, &viscous, &held, road, out);
         } else {
-            shared
-                .car
-                .eval_into_with::<L, ASYMMETRIC>(&self.state, damping, road, out);
+            shared.car.eval_into_with::<L, ASYMMETRIC>(
+                &self.vehicle,
+                &self.state,
+                damping,
+                road,
+                out,
+            );
         }
     }
 
@@ -193,10 +203,10 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let mut out = Outputs::zeroed();
         if shared.car.options.mr.is_some() {
             self.evaluate_now::<false, true>(shared, &self.coefficient, &road, &mut out);
+        } else if shared.car.is_asymmetric() {
+            self.evaluate_now::<true, false>(shared, &self.coefficient, &road, &mut out);
         } else {
-            shared
-                .car
-                .eval_into(&self.state, &self.coefficient, &road, &mut out);
+            self.evaluate_now::<false, false>(shared, &self.coefficient, &road, &mut out);
         }
         let obs_dim = shared.obs_dim;
         for lane in 0..self.slots.len() {
@@ -232,6 +242,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             slot.speed * 3.6,
             slot.gd_n0,
         ]);
+        values.extend(&slot.parameter_draws);
         for (r, v) in row.iter_mut().zip(values) {
             *r = if v.is_finite() { v } else { f64::NAN };
         }
@@ -385,7 +396,8 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             let mut fields = [MrField::zero(); W];
             if let (true, Some(mr)) = (MR, &shared.car.options.mr) {
                 for w in 0..W {
-                    stroke_start[w] = shared.car.wheel_kinematics(&self.state, w).stroke;
+                    stroke_start[w] =
+                        Vehicle::wheel_kinematics_of(&self.vehicle, &self.state, w).stroke;
                     fields[w] = mr.field(held[w]);
                     (coefficient[w], mr_held[w]) = mr.force_terms(
                         &fields[w],
@@ -397,6 +409,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             }
             let k1 = if MR {
                 shared.car.eval_into_hysteretic(
+                    &self.vehicle,
                     &self.state,
                     &coefficient,
                     &mr_held,
@@ -404,12 +417,17 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                     &mut out,
                 )
             } else {
-                shared
-                    .car
-                    .eval_into_with::<L, ASYMMETRIC>(&self.state, &held, &road0, &mut out)
+                shared.car.eval_into_with::<L, ASYMMETRIC>(
+                    &self.vehicle,
+                    &self.state,
+                    &held,
+                    &road0,
+                    &mut out,
+                )
             };
             let squares = self.accumulator.push(
                 &shared.metrics,
+                &self.vehicle,
                 &out,
                 self.state[0],
                 Vehicle::<W, S>::pitch_of(&self.state),
@@ -440,6 +458,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             for (term, square) in terms.iter_mut().zip(squares) {
                 *term += square;
             }
+            let vehicle = &self.vehicle;
             rk4_advance(
                 &mut self.state,
                 &k1,
@@ -453,15 +472,18 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                     if MR {
                         shared
                             .car
-                            .derivative_hysteretic(s, &coefficient, &mr_held, road)
+                            .derivative_hysteretic(vehicle, s, &coefficient, &mr_held, road)
                     } else {
-                        shared.car.derivative_with::<L, ASYMMETRIC>(s, &held, road)
+                        shared
+                            .car
+                            .derivative_with::<L, ASYMMETRIC>(vehicle, s, &held, road)
                     }
                 },
             );
             if let (true, Some(mr)) = (MR, &shared.car.options.mr) {
                 for w in 0..W {
-                    let stroke_end = shared.car.wheel_kinematics(&self.state, w).stroke;
+                    let stroke_end =
+                        Vehicle::wheel_kinematics_of(&self.vehicle, &self.state, w).stroke;
                     mr.advance(
                         &fields[w],
                         &mut self.mr.hysteresis[w],

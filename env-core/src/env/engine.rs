@@ -55,6 +55,19 @@ pub struct Engine<const W: usize, const S: usize> {
     pub(super) num_threads: usize,
 }
 
+impl<const W: usize, const S: usize> Shared<W, S> {
+    /// The vehicle of the draws `draws` of `param_ranges`; None without randomisation (the
+    /// configuration's vehicle). The ranges' corners were checked when the engine was built;
+    /// should a draw inside them still be refused, the lane keeps the configuration's vehicle.
+    pub(super) fn drawn_vehicle(&self, draws: &[f64]) -> Option<Vehicle<W, S>> {
+        let ranges = &self.config.param_ranges;
+        if ranges.is_empty() {
+            return None;
+        }
+        Vehicle::new(&ranges.apply(&self.car.params, draws), self.car.options).ok()
+    }
+}
+
 impl<const W: usize, const S: usize> Engine<W, S> {
     /// Build `n_envs` sub-environments stepped over `num_threads` threads; generators that are
     /// never seeded start from `entropy` + i.
@@ -75,6 +88,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
         let car = Vehicle::<W, S>::new(&config.params, config.options)?;
         let physics_dt = config.physics_dt();
         car.check_step("physics_dt", physics_dt)?;
+        config.param_ranges.check(&car, physics_dt)?;
         // The commands' range: the coefficients, or the MR damper's voltage.
         let damper = Damper::<W>::new(
             std::array::from_fn(|w| car.command_range(w).0),
@@ -97,8 +111,6 @@ impl<const W: usize, const S: usize> Engine<W, S> {
         };
         let metrics = MetricConstants {
             dt: physics_dt,
-            inv_static_load: car.inv_static_load,
-            static_load: car.static_load,
             travel_limit: config.options.travel_limit,
             wk: WkFilter::new(physics_dt),
         };
@@ -139,6 +151,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     state: [L::splat(0.0); S],
                     coefficient: std::array::from_fn(|w| L::splat(shared.damper.c_min[w])),
                     mr: MrState::at_rest(&[L::splat(0.0); W]),
+                    vehicle: shared.car.lane_constants(),
                     accumulator: Accumulator::new(),
                     slots,
                 }
@@ -193,6 +206,10 @@ pub trait EnvEngine: Send + Sync + std::fmt::Debug {
     fn road_around(&self, i: usize, offsets: &[f64]) -> (Vec<f64>, f64);
     /// Physical state of sub-environment `i`.
     fn state(&self, i: usize) -> Vec<f64>;
+    /// The vehicle parameters drawn for sub-environment `i`'s current episode, in the order of
+    /// `config().param_ranges.info_names()` (empty without `param_ranges`, or before its first
+    /// reset).
+    fn parameter_draws(&self, i: usize) -> &[f64];
     /// Reset the sub-environments selected by `mask` (all if `None`) and write their first
     /// observations into the matching rows of `obs` (N x obs_dim).
     fn reset(&mut self, seeds: Seeds<'_>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()>;
@@ -304,6 +321,10 @@ impl<const W: usize, const S: usize> EnvEngine for Engine<W, S> {
     fn state(&self, i: usize) -> Vec<f64> {
         let chunk = &self.chunks[i / LANES];
         (0..S).map(|k| chunk.state[k].lane(i % LANES)).collect()
+    }
+
+    fn parameter_draws(&self, i: usize) -> &[f64] {
+        &self.chunks[i / LANES].slots[i % LANES].parameter_draws
     }
 
     fn reset(&mut self, seeds: Seeds<'_>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {

@@ -246,8 +246,14 @@ impl<const W: usize, const S: usize> Shared<W, S> {
                 Vehicle::<W, S>::pitch_of(&state),
                 Vehicle::<W, S>::roll_of(&state),
             );
-            let _ =
-                Accumulator::<Counted, W>::new().push(&self.metrics, &out, state[0], pitch, roll);
+            let _ = Accumulator::<Counted, W>::new().push(
+                &self.metrics,
+                &self.car.lane_constants(),
+                &out,
+                state[0],
+                pitch,
+                roll,
+            );
         });
         // The push includes the Wk filter, counted on its own.
         metrics.ops -= wk.ops;

@@ -18,6 +18,8 @@ pub(super) struct Slot {
     pub(super) sensors: super::sensors::SensorState,
     pub(super) speed: f64,
     pub(super) gd_n0: f64,
+    /// The episode's draws of `param_ranges` (empty without).
+    pub(super) parameter_draws: Vec<f64>,
     pub(super) front_start: f64,
     pub(super) physics_steps: u64,
     pub(super) steps: usize,
@@ -38,6 +40,7 @@ impl Slot {
             sensors: Default::default(),
             speed,
             gd_n0,
+            parameter_draws: Vec::new(),
             front_start: 0.0,
             physics_steps: 0,
             steps: 0,
@@ -72,7 +75,8 @@ impl Slot {
     }
 
     /// The episode's random draws, always the same three in the same order whatever the
-    /// configuration: the road's key (first, so that a reset with seed s drives on the road of
+    /// configuration (the sensors' noise and the vehicle's parameters come from streams of
+    /// their own, derived from the road's key): the road's key (first, so that a reset with seed s drives on the road of
     /// seed s, see [`crate::road::road_key`]), the speed, the road class. The road is the same
     /// function of distance whatever the speed and the episode length; only as much of it is
     /// synthesised as the episode covers.
@@ -85,6 +89,9 @@ impl Slot {
         let config = &shared.config;
         let road_key = next_u64(&mut slot.rng);
         slot.sensors.begin_episode(road_key);
+        if !config.param_ranges.is_empty() {
+            slot.parameter_draws = config.param_ranges.draw(road_key);
+        }
         let (lo, hi) = config.speed_range;
         slot.speed = uniform_range(&mut slot.rng, lo, hi);
         let choices: &[f64] = match &config.road {

@@ -95,6 +95,9 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     // Replay the episode's draws to rebuild its road.
                     slot.rng = episode_rng.clone();
                     slot.draw_episode(shared, &mut scratch);
+                    if let Some(car) = shared.drawn_vehicle(&slot.parameter_draws) {
+                        chunk.vehicle.set_lane(lane, &car);
+                    }
                     if slot.speed.to_bits() != speed.to_bits()
                         || slot.gd_n0.to_bits() != gd_n0.to_bits()
                     {

@@ -10,7 +10,7 @@ use crate::keywords::{
 };
 use crate::metrics::metric_names;
 use crate::road::{Bump, Iso8608, RoadGenerator, RoadSpec, Tracks};
-use crate::vehicle::{BodyMotion, Damper, ModelKind, ModelOptions, VehicleParams};
+use crate::vehicle::{BodyMotion, Damper, ModelKind, ModelOptions, ParamRanges, VehicleParams};
 
 /// What a step does for a sub-environment whose episode has ended (gymnasium's autoreset).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -185,6 +185,8 @@ pub struct EnvConfig {
     pub autoreset: AutoresetMode,
     /// Measurement noise and delay of the observation (ideal by default).
     pub sensors: super::sensors::SensorOptions,
+    /// The vehicle parameters drawn at each reset (none by default: `params` every episode).
+    pub param_ranges: ParamRanges,
 }
 
 /// The per-episode values that are counts (reported as integers).
@@ -241,6 +243,7 @@ impl EnvConfig {
             ]
             .map(String::from),
         );
+        names.extend(self.param_ranges.info_names());
         names
     }
 
@@ -346,6 +349,7 @@ impl EnvConfig {
         let params = vehicle_params(&mut kw, model)?;
         let options = model_options(&mut kw, true)?;
         let speed_range = speed_range(&mut kw)?;
+        let param_ranges = ParamRanges::parse(model, &kw.ranges("param_ranges")?)?;
         let timing = timing(&mut kw)?;
         let episode_time = timing.episode_steps as f64 * timing.control_dt;
         let road = road_choice(&mut kw, TrackLayout::of(&params))?;
@@ -399,6 +403,7 @@ impl EnvConfig {
             normalize_actions,
             autoreset,
             sensors,
+            param_ranges,
         };
         config.validate()?;
         Ok(EnvSettings {

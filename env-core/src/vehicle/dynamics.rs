@@ -208,6 +208,60 @@ impl<T: Real, const W: usize> Outputs<T, W> {
     }
 }
 
+/// The constants the equations of motion read, as the lane type `T`: one vehicle's splatted
+/// over the lanes ([`Vehicle::lane_constants`]), or each lane's own (the engine keeps one set per
+/// chunk, so that every sub-environment can drive its own randomised vehicle, see
+/// [`super::ParamRanges`]). Units as in [`Vehicle`]'s fields of the same names.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LaneConstants<T, const W: usize> {
+    /// Signed longitudinal lever arm of each mount from the CG (m).
+    pub pitch_lever: [T; W],
+    /// Signed lateral lever arm of each mount (m).
+    pub roll_lever: [T; W],
+    /// Anti-roll bar stiffness felt at each wheel (N/m).
+    pub anti_roll_stiffness: [T; W],
+    /// Spring stiffness per wheel (N/m).
+    pub spring_stiffness: [T; W],
+    /// Tyre stiffness per wheel (N/m).
+    pub tire_stiffness: [T; W],
+    /// Lowest tyre force per wheel (N).
+    pub tire_force_floor: [T; W],
+    /// 1 / M_u per wheel (1/kg).
+    pub inv_unsprung_mass: [T; W],
+    /// 1 / M_s (1/kg).
+    pub inv_sprung_mass: T,
+    /// 1 / I_yy (1/(kg m^2)).
+    pub inv_pitch_inertia: T,
+    /// 1 / I_xx (1/(kg m^2)).
+    pub inv_roll_inertia: T,
+    /// Static tyre load per wheel (N), for the metrics.
+    pub static_load: [T; W],
+    /// 1 / static tyre load per wheel (1/N), for the metrics.
+    pub inv_static_load: [T; W],
+}
+
+impl<T: Real, const W: usize> LaneConstants<T, W> {
+    /// Lane `lane` of every constant set to `vehicle`'s.
+    pub fn set_lane<const S: usize>(&mut self, lane: usize, vehicle: &Vehicle<W, S>) {
+        for w in 0..W {
+            self.pitch_lever[w].set_lane(lane, vehicle.pitch_lever[w]);
+            self.roll_lever[w].set_lane(lane, vehicle.roll_lever[w]);
+            self.anti_roll_stiffness[w].set_lane(lane, vehicle.anti_roll_stiffness[w]);
+            self.spring_stiffness[w].set_lane(lane, vehicle.spring_stiffness[w]);
+            self.tire_stiffness[w].set_lane(lane, vehicle.tire_stiffness[w]);
+            self.tire_force_floor[w].set_lane(lane, vehicle.tire_force_floor[w]);
+            self.inv_unsprung_mass[w].set_lane(lane, vehicle.inv_unsprung_mass[w]);
+            self.static_load[w].set_lane(lane, vehicle.static_load[w]);
+            self.inv_static_load[w].set_lane(lane, vehicle.inv_static_load[w]);
+        }
+        self.inv_sprung_mass.set_lane(lane, vehicle.inv_sprung_mass);
+        self.inv_pitch_inertia
+            .set_lane(lane, vehicle.inv_pitch_inertia);
+        self.inv_roll_inertia
+            .set_lane(lane, vehicle.inv_roll_inertia);
+    }
+}
+
 /// Precomputed constants of a model with `W` wheels and state length `S`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Vehicle<const W: usize, const S: usize> {
@@ -356,25 +410,56 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         }
     }
 
+    /// This vehicle's constants splatted over the lanes of `T` (for `T = f64` the constants
+    /// themselves; after inlining, each is a broadcast where it is used, as before).
+    #[inline(always)]
+    pub fn lane_constants<T: Real>(&self) -> LaneConstants<T, W> {
+        let splat = |values: &[f64; W]| -> [T; W] { std::array::from_fn(|w| T::splat(values[w])) };
+        LaneConstants {
+            pitch_lever: splat(&self.pitch_lever),
+            roll_lever: splat(&self.roll_lever),
+            anti_roll_stiffness: splat(&self.anti_roll_stiffness),
+            spring_stiffness: splat(&self.spring_stiffness),
+            tire_stiffness: splat(&self.tire_stiffness),
+            tire_force_floor: splat(&self.tire_force_floor),
+            inv_unsprung_mass: splat(&self.inv_unsprung_mass),
+            inv_sprung_mass: T::splat(self.inv_sprung_mass),
+            inv_pitch_inertia: T::splat(self.inv_pitch_inertia),
+            inv_roll_inertia: T::splat(self.inv_roll_inertia),
+            static_load: splat(&self.static_load),
+            inv_static_load: splat(&self.inv_static_load),
+        }
+    }
+
     /// Kinematic signals at suspension `w` of the state `s` (the per-wheel values of
     /// [`Self::kinematics`]; the equations of motion take them one wheel at a time, so that
     /// they stay in registers).
     #[inline(always)]
     pub fn wheel_kinematics<T: Real>(&self, s: &[T; S], w: usize) -> WheelKinematics<T> {
+        Self::wheel_kinematics_of(&self.lane_constants(), s, w)
+    }
+
+    /// [`Self::wheel_kinematics`] with the lever arms of `k`.
+    #[inline(always)]
+    pub fn wheel_kinematics_of<T: Real>(
+        k: &LaneConstants<T, W>,
+        s: &[T; S],
+        w: usize,
+    ) -> WheelKinematics<T> {
         let (heave, heave_velocity) = (s[0], s[1]);
         let (mut mount, mut mount_velocity) = if Self::HAS_PITCH {
             // Mount displacement and velocity x1 -/+ d*theta (eqs 4.10-4.11).
             (
-                heave + s[2] * self.pitch_lever[w],
-                heave_velocity + s[3] * self.pitch_lever[w],
+                heave + s[2] * k.pitch_lever[w],
+                heave_velocity + s[3] * k.pitch_lever[w],
             )
         } else {
             (heave, heave_velocity)
         };
         if Self::HAS_ROLL {
             // ... +/- (t/2) phi (full_car.rs).
-            mount += s[4] * self.roll_lever[w];
-            mount_velocity += s[5] * self.roll_lever[w];
+            mount += s[4] * k.roll_lever[w];
+            mount_velocity += s[5] * k.roll_lever[w];
         }
         let x2 = s[Self::WHEEL_OFFSET + 2 * w];
         let v2 = s[Self::WHEEL_OFFSET + 2 * w + 1];
@@ -477,25 +562,27 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     #[inline(always)]
     pub fn eval_into_hysteretic<T: Real>(
         &self,
+        k: &LaneConstants<T, W>,
         s: &[T; S],
         c: &[T; W],
         held: &[T; W],
         road: &[T; W],
         out: &mut Outputs<T, W>,
     ) -> [T; S] {
-        self.evaluate::<T, false>(s, c, Some(held), road, Some(out))
+        self.evaluate::<T, false>(k, s, c, Some(held), road, Some(out))
     }
 
     /// [`Self::derivative`] for the MR damper (see [`Self::eval_into_hysteretic`]).
     #[inline(always)]
     pub fn derivative_hysteretic<T: Real>(
         &self,
+        k: &LaneConstants<T, W>,
         s: &[T; S],
         c: &[T; W],
         held: &[T; W],
         road: &[T; W],
     ) -> [T; S] {
-        self.evaluate::<T, false>(s, c, Some(held), road, None)
+        self.evaluate::<T, false>(k, s, c, Some(held), road, None)
     }
 
     /// State derivative only.
@@ -513,10 +600,11 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         road: &[T; W],
         record: Option<&mut Outputs<T, W>>,
     ) -> [T; S] {
+        let k = self.lane_constants();
         if self.is_asymmetric() {
-            self.evaluate::<T, true>(s, c, None, road, record)
+            self.evaluate::<T, true>(&k, s, c, None, road, record)
         } else {
-            self.evaluate::<T, false>(s, c, None, road, record)
+            self.evaluate::<T, false>(&k, s, c, None, road, record)
         }
     }
 
@@ -526,13 +614,14 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     #[inline(always)]
     pub fn eval_into_with<T: Real, const ASYMMETRIC: bool>(
         &self,
+        k: &LaneConstants<T, W>,
         s: &[T; S],
         c: &[T; W],
         road: &[T; W],
         out: &mut Outputs<T, W>,
     ) -> [T; S] {
         debug_assert_eq!(ASYMMETRIC, self.is_asymmetric());
-        self.evaluate::<T, ASYMMETRIC>(s, c, None, road, Some(out))
+        self.evaluate::<T, ASYMMETRIC>(k, s, c, None, road, Some(out))
     }
 
     /// [`Self::derivative`] with the damper model fixed at compile time (see
@@ -540,12 +629,13 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     #[inline(always)]
     pub fn derivative_with<T: Real, const ASYMMETRIC: bool>(
         &self,
+        k: &LaneConstants<T, W>,
         s: &[T; S],
         c: &[T; W],
         road: &[T; W],
     ) -> [T; S] {
         debug_assert_eq!(ASYMMETRIC, self.is_asymmetric());
-        self.evaluate::<T, ASYMMETRIC>(s, c, None, road, None)
+        self.evaluate::<T, ASYMMETRIC>(k, s, c, None, road, None)
     }
 
     /// The equations of motion, written once: the state derivative, and the outputs into
@@ -554,6 +644,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     #[inline(always)]
     fn evaluate<T: Real, const ASYMMETRIC: bool>(
         &self,
+        k: &LaneConstants<T, W>,
         s: &[T; S],
         c: &[T; W],
         held: Option<&[T; W]>,
@@ -569,7 +660,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         let mut roll_moment = zero;
         let mut wheel_acc = [zero; W];
         for w in 0..W {
-            let kin = self.wheel_kinematics(s, w);
+            let kin = Self::wheel_kinematics_of(k, s, w);
             let stroke = kin.stroke;
             // F_d = c_d * V_rel (eqs 2.6, 2.21, 2.22), with c_d the rebound or the compression
             // coefficient for an asymmetric damper; plus the held force of the MR damper.
@@ -588,17 +679,17 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             };
             // Total force the suspension exerts, pushing body and wheel apart when positive:
             // k_s*D_rel + F_d (+ bump stop), the suspension terms of eqs 2.4-2.5 and 2.17-2.20.
-            let mut force = stroke * self.spring_stiffness[w] + damper + bump_stop;
+            let mut force = stroke * k.spring_stiffness[w] + damper + bump_stop;
             if Self::HAS_ROLL && self.has_anti_roll {
                 // Anti-roll bar: its torsion, k_arb times the difference of the axle's strokes.
-                let partner = self.wheel_kinematics(s, self.anti_roll_partner[w]).stroke;
-                force += (stroke - partner) * self.anti_roll_stiffness[w];
+                let partner = Self::wheel_kinematics_of(k, s, self.anti_roll_partner[w]).stroke;
+                force += (stroke - partner) * k.anti_roll_stiffness[w];
             }
             // Tyre: k_t*(x_in - x2) (eqs 2.5, 2.19, 2.20), floored at -static load with lift-off.
-            let tire = ((road[w] - kin.wheel_displacement) * self.tire_stiffness[w])
-                .max(T::splat(self.tire_force_floor[w]));
+            let tire = ((road[w] - kin.wheel_displacement) * k.tire_stiffness[w])
+                .max(k.tire_force_floor[w]);
             // M_u x2_ddot = suspension force + tyre force (eqs 2.5, 2.19, 2.20).
-            wheel_acc[w] = (force + tire) * self.inv_unsprung_mass[w];
+            wheel_acc[w] = (force + tire) * k.inv_unsprung_mass[w];
             if let Some(out) = record.as_deref_mut() {
                 out.kinematics.body_velocity[w] = kin.body_velocity;
                 out.kinematics.stroke_velocity[w] = kin.stroke_velocity;
@@ -611,35 +702,35 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             }
             heave_force -= force;
             if Self::HAS_PITCH {
-                pitch_moment -= force * self.pitch_lever[w];
+                pitch_moment -= force * k.pitch_lever[w];
             }
             if Self::HAS_ROLL {
-                roll_moment -= force * self.roll_lever[w];
+                roll_moment -= force * k.roll_lever[w];
             }
         }
         // M_s x1_ddot = -sum of suspension forces (eqs 2.4, 2.17).
-        let heave_acc = heave_force * self.inv_sprung_mass;
+        let heave_acc = heave_force * k.inv_sprung_mass;
         // I_yy theta_ddot = d_a*F_f - d_b*F_r (eq 2.18), i.e. -sum(lever * force).
         let pitch_acc = if Self::HAS_PITCH {
-            pitch_moment * self.inv_pitch_inertia
+            pitch_moment * k.inv_pitch_inertia
         } else {
             zero
         };
         // I_xx phi_ddot = -sum(roll lever * force) (full_car.rs).
         let roll_acc = if Self::HAS_ROLL {
-            roll_moment * self.inv_roll_inertia
+            roll_moment * k.inv_roll_inertia
         } else {
             zero
         };
         if let Some(out) = record {
             for w in 0..W {
                 out.body_acc[w] = if Self::HAS_PITCH {
-                    heave_acc + pitch_acc * self.pitch_lever[w]
+                    heave_acc + pitch_acc * k.pitch_lever[w]
                 } else {
                     heave_acc
                 };
                 if Self::HAS_ROLL {
-                    out.body_acc[w] += roll_acc * self.roll_lever[w];
+                    out.body_acc[w] += roll_acc * k.roll_lever[w];
                 }
             }
             out.heave_acc = heave_acc;

@@ -13,13 +13,17 @@ pub mod half_car;
 mod mr_damper;
 mod params;
 pub mod quarter_car;
+mod randomise;
 
 pub use damper::Damper;
 #[cfg(test)]
 pub(crate) use dynamics::testing;
-pub use dynamics::{Kinematics, ModelOptions, Outputs, PASSIVE_REFERENCE_STROKE_VELOCITY, Vehicle};
+pub use dynamics::{
+    Kinematics, LaneConstants, ModelOptions, Outputs, PASSIVE_REFERENCE_STROKE_VELOCITY, Vehicle,
+};
 pub use mr_damper::{MrDamper, MrField, MrState, SPENCER_DRIVER_TAU};
 pub use params::{AxleParams, GRAVITY, VehicleParams};
+pub use randomise::{ParamRanges, RandomParameter};
 
 use crate::error::{Error, Result};
 
