@@ -135,6 +135,78 @@ fn check_thread_and_chunk_invariance(extra: Vec<(String, config::Value)>, scale:
     }
 }
 
+/// Every parameter `param_ranges` draws, over wide ranges.
+fn randomised() -> Vec<(String, config::Value)> {
+    vec![(
+        "param_ranges".to_string(),
+        config::Value::MapOfFloats(vec![
+            ("payload".into(), vec![0.0, 400.0]),
+            ("payload_position".into(), vec![-0.5, 1.2]),
+            ("spring_stiffness".into(), vec![0.7, 1.3]),
+            ("tire_stiffness".into(), vec![0.8, 1.2]),
+            ("unsprung_mass".into(), vec![0.8, 1.2]),
+        ]),
+    )]
+}
+
+#[test]
+fn results_do_not_depend_on_threads_or_chunking_with_randomised_vehicles() {
+    check_thread_and_chunk_invariance(randomised(), 1.0);
+    let mut mr_randomised = randomised();
+    mr_randomised.extend(mr());
+    check_thread_and_chunk_invariance(mr_randomised, 1e-3);
+}
+
+#[test]
+fn a_restored_engine_with_randomised_vehicles_continues_bit_identically() {
+    check_restore(randomised(), 1.0);
+}
+
+/// Each sub-environment drives its own drawn vehicle, reported with its episode; a seed names
+/// the same road with and without randomisation.
+#[test]
+fn randomised_vehicles_differ_per_lane_and_keep_the_road_of_their_seed() {
+    let config = settings(randomised(), AutoresetMode::NextStep);
+    let n = 6;
+    let mut engine = Engine::<2, 8>::new(config.clone(), n, 1, 0).unwrap();
+    let mut b = Buffers::new(&config, n);
+    engine.reset(Seeds::Base(7), None, &mut b.obs).unwrap();
+    let masses: Vec<f64> = (0..n)
+        .map(|i| 1.0 / engine.chunks[0].vehicle.inv_sprung_mass.lane(i))
+        .collect();
+    let nominal = config.params.sprung_mass;
+    for (i, mass) in masses.iter().enumerate() {
+        let draws = engine.parameter_draws(i);
+        assert_eq!(draws.len(), 5);
+        assert!((mass - nominal - draws[0]).abs() < 1e-9, "lane {i}");
+    }
+    assert!(masses.windows(2).all(|m| m[0] != m[1]));
+    let plain = settings(vec![], AutoresetMode::NextStep);
+    let mut reference = Engine::<2, 8>::new(plain.clone(), n, 1, 0).unwrap();
+    let mut c = Buffers::new(&plain, n);
+    reference.reset(Seeds::Base(7), None, &mut c.obs).unwrap();
+    let offsets: Vec<f64> = (0..50).map(|k| k as f64 * 0.3).collect();
+    for i in 0..n {
+        assert_eq!(
+            engine.road_around(i, &offsets),
+            reference.road_around(i, &offsets)
+        );
+    }
+    // The episode's values end with its draws.
+    let names = config.info_names();
+    let first = names.iter().position(|n| n == "param_payload").unwrap();
+    assert_eq!(names.len(), first + 5);
+    let draws: Vec<Vec<f64>> = (0..n).map(|i| engine.parameter_draws(i).to_vec()).collect();
+    for step in 0..config.episode_steps {
+        engine.step(&actions(n, step), b.step_buffers()).unwrap();
+    }
+    let width = names.len();
+    for i in 0..n {
+        assert!(b.info_mask[i]);
+        assert_eq!(b.info[i * width + first..(i + 1) * width], draws[i][..]);
+    }
+}
+
 #[test]
 fn next_step_autoreset_and_episode_info() {
     let config = settings(vec![], AutoresetMode::NextStep);

@@ -330,7 +330,7 @@ mod tests {
         // Stiff tyres on light wheels: beyond the RK4 step's stability.
         let r = ranges(
             ModelKind::Half,
-            &[("tire_stiffness", 1.0, 40.0), ("unsprung_mass", 0.2, 1.0)],
+            &[("tire_stiffness", 1.0, 1000.0), ("unsprung_mass", 0.1, 1.0)],
         )
         .unwrap();
         assert!(
