@@ -173,6 +173,7 @@ def test_the_realism_comparison_runs_every_option_against_the_default(capsys):
 
     env = gym.make_vec(HALF_CAR_ID, num_envs=2, vectorization_mode="vector_entry_point", **bench.REALISM_KWARGS)
     assert env.get_attr("damper_model") == ("mr", "mr")
+    assert env.get_attr("parameter_names")[0] == ("param_payload", "param_payload_position", "param_tire_stiffness")
     assert env.single_action_space.high.tolist() == [2.25, 2.25]
     result = bench.realism_ratio("half", 16, 2, 0.02, 2)
     assert len(result["pairs"]) == 2 and all(d > 0 and r > 0 for d, r in result["pairs"])

@@ -79,6 +79,15 @@ def test_each_variant_changes_what_it_says_and_the_episodes_are_paired():
         if e["policy"] == "skyhook_on_off" and e["variant"] == "mr" and e["condition"] == condition.name
     ]
     assert mine == direct["return"].tolist()
+    # So is the payload: the vehicle drawn from each episode's seed, the same for every policy.
+    payload = benchmark.evaluate("passive", HALF_CAR_ID, {**condition.env_kwargs, **robustness._payload(HALF_CAR_ID)}, condition.seeds)
+    mine = [
+        e["return"]
+        for e in episodes
+        if e["policy"] == "passive" and e["variant"] == "payload" and e["condition"] == condition.name
+    ]
+    assert mine == payload["return"].tolist()
+    assert rows[("passive", "payload")]["mean_return"] != rows[("passive", "nominal")]["mean_return"]
     # The clipped LQG cannot model the MR damper: refused, with the reason.
     assert "clipped_lqg" in rows[("clipped_lqg", "mr")]["refused"]
     assert not rows[("clipped_lqg", "delay")]["refused"]

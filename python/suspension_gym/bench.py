@@ -133,7 +133,12 @@ def vector_env_rate(
 
 #: Every realism option on (``--realism``): noise on every sensor signal at the benchmark's
 #: robustness levels, a measurement delay of 2 control steps and the MR damper.
-REALISM_KWARGS: dict = {"observation_noise": dict(SENSOR_NOISE), "observation_delay": 2, "damper_model": "mr"}
+REALISM_KWARGS: dict = {
+    "observation_noise": dict(SENSOR_NOISE),
+    "observation_delay": 2,
+    "damper_model": "mr",
+    "param_ranges": {"payload": (0.0, 300.0), "payload_position": (0.0, 1.2), "tire_stiffness": (0.9, 1.1)},
+}
 #: The realism target: with every option on, at least this fraction of the default's rate.
 REALISM_TARGET = 0.70
 
@@ -593,7 +598,7 @@ def main(argv: list[str] | None = None) -> int:
         "--realism",
         action="store_true",
         help="instead, the native vector env at N = 1024 on 2 threads with every realism option on (sensor noise, "
-        f"a delay of 2 steps, the MR damper) against the default, alternating; target >= {REALISM_TARGET:.0%}",
+        f"a delay of 2 steps, the MR damper, a randomised payload and tyre stiffness) against the default, alternating; target >= {REALISM_TARGET:.0%}",
     )
     args = parser.parse_args(argv)
     if args.profile and not profile_available():

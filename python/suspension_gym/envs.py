@@ -93,7 +93,8 @@ class EngineAttributes:
 
     @property
     def params(self) -> dict[str, float]:
-        """The vehicle parameters in use (SI units)."""
+        """The vehicle parameters in use (SI units); with ``param_ranges``, the configuration's,
+        to which each episode applies its draws (:attr:`parameter_names`)."""
         return dict(self.facts.params)
 
     @property

@@ -1,6 +1,6 @@
 """The benchmark's robustness section: every policy of a benchmark run evaluated again with one
 realism option on at a time (sensor noise, a measurement delay, a slow damper, an asymmetric
-damper, a magnetorheological damper), so that a reader sees which controllers survive what a real
+damper, a magnetorheological damper, a randomised payload), so that a reader sees which controllers survive what a real
 car adds to the thesis' ideal one.
 
 Each variant changes the environment only; the policies are the benchmark's, as they are (a law
@@ -40,6 +40,11 @@ NOISE_BY_UNIT = {"m": 5e-4, "m/s": 0.01, "rad": 5e-4, "rad/s": 0.01}
 #: 0.5 m/s it exerts about what the thesis' damper does at c_max (1.3 kN against 1.4 kN at the
 #: front); at 0 V it exerts 0.57 kN there, where c_min gives 0.13 kN.
 MR_FORCE_SCALE = 0.5
+#: The randomised payload (kg) of the half and full car, drawn per episode: none to four
+#: passengers' or their luggage's worth, anywhere from the CG to 1.2 m behind it (rear seats and
+#: boot), with the shift of the CG and the pitch inertia it implies.
+PAYLOAD_KG = (0.0, 300.0)
+PAYLOAD_POSITION_M = (0.0, 1.2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,6 +65,12 @@ def _noise(env_id: str, observation_mode: str) -> dict[str, Any]:
             if kind in ("state", "tyre_deflection"):
                 noise[name] = NOISE_BY_UNIT[unit]
     return {"observation_noise": noise}
+
+
+def _payload(env_id: str) -> dict[str, Any]:
+    if "Quarter" in env_id:
+        return {"param_ranges": {"payload": tuple(m / 4 for m in PAYLOAD_KG)}}
+    return {"param_ranges": {"payload": PAYLOAD_KG, "payload_position": PAYLOAD_POSITION_M}}
 
 
 #: The variants, in the report's column order; "nominal" is the benchmark's environment.
@@ -87,6 +98,13 @@ VARIANTS = (
         "mr",
         f"the MR damper (Spencer et al. 1997, forces x {MR_FORCE_SCALE:g}, its driver's lag of 1/190 s)",
         lambda env_id, mode: {"damper_model": "mr", "mr_force_scale": MR_FORCE_SCALE},
+    ),
+    Variant(
+        "payload",
+        f"a payload drawn per episode, {PAYLOAD_KG[0]:g}-{PAYLOAD_KG[1]:g} kg from the CG to "
+        f"{PAYLOAD_POSITION_M[1]:g} m behind it (its CG shift and pitch inertia follow; the quarter car: a quarter "
+        "of it at its corner); the policies keep the unladen car's gains",
+        lambda env_id, mode: _payload(env_id),
     ),
 )
 VARIANT_NAMES = tuple(v.name for v in VARIANTS)
@@ -249,8 +267,10 @@ def section(result: Mapping[str, Any]) -> list[str]:
         "several things at once: the damper's force range (at 0 V it exerts more than the thesis' c_min, so laws "
         "that command soft damping can gain), its driver's lag, its hysteresis and, for the agents, what their "
         "action means. n/a: the policy refuses the variant (the clipped LQG's filter models a damper of known "
-        "coefficient, not the MR damper). The intervals of robustness.csv are of each mean, not of the paired "
-        "change. Not run: randomised vehicle parameters (payload), which the engine does not yet offer.",
+        "coefficient, not the MR damper). The payload column draws a vehicle per episode from the episode's seed, "
+        "the same for every policy; a laden car rides better on this reward (the heavier body accelerates less, and "
+        "the dynamic tyre load is over a larger static one), so that column is read for the order of the policies "
+        "more than for their change. The intervals of robustness.csv are of each mean, not of the paired change.",
         "",
     ]
     lines += [f"- `{v['name']}`: {v['description']}" for v in result["variants"]]

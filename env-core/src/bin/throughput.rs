@@ -76,6 +76,13 @@ fn main() {
             ("observation_noise".to_string(), Value::Map(noise)),
             ("observation_delay".to_string(), Value::Int(2)),
             ("damper_model".to_string(), Value::Str(damper.to_string())),
+            (
+                "param_ranges".to_string(),
+                Value::MapOfFloats(vec![
+                    ("payload".to_string(), vec![0.0, 300.0]),
+                    ("tire_stiffness".to_string(), vec![0.9, 1.1]),
+                ]),
+            ),
         ]
     } else {
         vec![]

@@ -394,9 +394,10 @@ proptest::proptest! {
         stiffness_scale in 0.3f64..3.0,
         bump_stop in 0usize..3,
         damper in 0usize..3,
+        randomise: bool,
         actions in proptest::collection::vec(-1e12f32..1e12f32, 2 * 3 * 40),
     ) {
-        let kw = vec![
+        let mut kw = vec![
             ("road_class".to_string(), config::Value::Str(["A", "B", "C", "D", "E", "F", "G", "H"][class].into())),
             ("speed_kmh".to_string(), config::Value::Float(speed)),
             ("control_dt".to_string(), config::Value::Float(1e-3 * substeps as f64)),
@@ -412,6 +413,15 @@ proptest::proptest! {
                 ("tire_stiffness_rear".into(), 175_500.0 * stiffness_scale),
             ])),
         ];
+        if randomise {
+            kw.push(("param_ranges".to_string(), config::Value::MapOfFloats(vec![
+                ("payload".into(), vec![0.0, 500.0]),
+                ("payload_position".into(), vec![-0.8, 1.5]),
+                ("spring_stiffness".into(), vec![0.5, 1.5]),
+                ("tire_stiffness".into(), vec![0.7, 1.3]),
+                ("unsprung_mass".into(), vec![0.7, 1.3]),
+            ])));
+        }
         let config = EnvConfig::from_keywords(ModelKind::Half, EnvKind::Vector, kw, AutoresetMode::NextStep).unwrap().config;
         let mut engine = make_engine(config.clone(), 3, 2, 7);
         let mut b = Buffers::new(&config, 3);
