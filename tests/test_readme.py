@@ -113,3 +113,8 @@ def test_the_robustness_at_a_glance_is_the_recorded_one():
     best = float(re.search(r"clipped LQR stays the best \((-\d+\.\d)\)", glance).group(1))
     mr = {p: float(r["mean_return"]) for (p, v), r in rows.items() if v == "mr" and not r["refused"]}
     assert best == mean("clipped_lqr:tuned", "mr") and max(mr, key=mr.__getitem__) == "clipped_lqr:tuned"
+    laden = float(re.search(r"keeps it first \((-\d+\.\d)", glance).group(1))
+    payload = {p: float(r["mean_return"]) for (p, v), r in rows.items() if v == "payload"}
+    assert laden == mean("clipped_lqr:tuned", "payload") and max(payload, key=payload.__getitem__) == "clipped_lqr:tuned"
+    rises = [-float(rows[(p, "payload")]["change_pct"]) for p in payload]
+    assert "by 14-17 %" in glance and all(14.0 <= round(x) <= 17.0 for x in rises)
