@@ -7,9 +7,10 @@
 //! `python -m suspension_gym.bench` runs it for its "Rust engine alone" column.
 //!
 //! `throughput --realism ...` steps with every realism option on: measurement noise on the five
-//! sensor signals of every corner, a delay of 2 control steps and the asymmetric damper (the
-//! realism issue's throughput target is against the default, same run); with `--mr` the MR
-//! damper in place of the asymmetric one (`--mr` alone: the MR damper only).
+//! sensor signals of every corner, a delay of 2 control steps, the asymmetric damper and a
+//! randomised payload and tyre stiffness (the realism issue's throughput target is against the
+//! default, same run); with `--mr` the MR damper in place of the asymmetric one. Each option
+//! alone: `--noise`, `--delay`, `--asymmetric`, `--mr`, `--randomised` (they combine).
 //!
 //! `throughput --ops [model]` prints instead the floating-point operations per sub-environment
 //! and physics substep: a first line `substeps <n>` (physics substeps per control step), then
@@ -56,40 +57,49 @@ fn engine_throughput(
     Ok((steps * n_envs) as f64 / start.elapsed().as_secs_f64())
 }
 
+/// The realism options the harness can switch on, each by its flag (`--noise`, ...).
+const OPTIONS: [&str; 5] = ["noise", "delay", "asymmetric", "mr", "randomised"];
+
+/// The keywords of the realism option `option` (one of [`OPTIONS`]).
+fn option_keywords(option: &str) -> Vec<(String, Value)> {
+    match option {
+        "noise" => {
+            let noise = SENSOR_SIGNALS
+                .iter()
+                .map(|(signal, _, _)| (signal.to_string(), 1e-3))
+                .collect();
+            vec![("observation_noise".to_string(), Value::Map(noise))]
+        }
+        "delay" => vec![("observation_delay".to_string(), Value::Int(2))],
+        "asymmetric" | "mr" => vec![("damper_model".to_string(), Value::Str(option.to_string()))],
+        "randomised" => vec![(
+            "param_ranges".to_string(),
+            Value::MapOfFloats(vec![
+                ("payload".to_string(), vec![0.0, 300.0]),
+                ("tire_stiffness".to_string(), vec![0.9, 1.1]),
+            ]),
+        )],
+        _ => unreachable!("an option of OPTIONS"),
+    }
+}
+
 fn main() {
     let mut args: Vec<String> = std::env::args().collect();
     let ops = args.iter().any(|a| a == "--ops");
-    let realism = args.iter().any(|a| a == "--realism");
-    let mr = args.iter().any(|a| a == "--mr");
-    args.retain(|a| a != "--ops" && a != "--realism" && a != "--mr");
+    let flag = |name: &str| args.iter().any(|a| a == &format!("--{name}"));
+    let realism = flag("realism");
+    let mr = flag("mr");
+    // --realism: every option, the MR damper in place of the asymmetric one with --mr.
+    let chosen: Vec<&str> = OPTIONS
+        .into_iter()
+        .filter(|o| flag(o) || (realism && (*o != "asymmetric" || !mr) && *o != "mr"))
+        .collect();
+    let keywords: Vec<(String, Value)> = chosen.iter().flat_map(|o| option_keywords(o)).collect();
+    args.retain(|a| !a.starts_with("--"));
     let model = ModelKind::parse(args.get(1).map(String::as_str).unwrap_or("half")).expect("model");
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1024);
     let threads: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(2);
     let steps: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(200);
-    let damper = if mr { "mr" } else { "asymmetric" };
-    let mut keywords = if realism {
-        let noise = SENSOR_SIGNALS
-            .iter()
-            .map(|(signal, _, _)| (signal.to_string(), 1e-3))
-            .collect();
-        vec![
-            ("observation_noise".to_string(), Value::Map(noise)),
-            ("observation_delay".to_string(), Value::Int(2)),
-            ("damper_model".to_string(), Value::Str(damper.to_string())),
-            (
-                "param_ranges".to_string(),
-                Value::MapOfFloats(vec![
-                    ("payload".to_string(), vec![0.0, 300.0]),
-                    ("tire_stiffness".to_string(), vec![0.9, 1.1]),
-                ]),
-            ),
-        ]
-    } else {
-        vec![]
-    };
-    if mr && !realism {
-        keywords.push(("damper_model".to_string(), Value::Str("mr".to_string())));
-    }
     let config =
         EnvConfig::from_keywords(model, EnvKind::Vector, keywords, AutoresetMode::NextStep)
             .expect("config")

@@ -1034,10 +1034,10 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
                 if !a.iter().all(|x| x.is_finite()) {
                     return 0.0;
                 }
-                let Some(schur) = nalgebra::linalg::Schur::try_new(a, f64::EPSILON, 10_000) else {
+                let Some(eigenvalues) = eigenvalues(a) else {
                     return 0.0;
                 };
-                for lambda in schur.complex_eigenvalues().iter() {
+                for lambda in eigenvalues.iter() {
                     limit = limit.min(rk4_stable_step(lambda.re, lambda.im));
                 }
             }
@@ -1066,6 +1066,24 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         }
         Ok(())
     }
+}
+
+/// The eigenvalues of `a` by its real Schur form (the iteration bounded, lest it never
+/// converge). Where that does not converge (an undamped car has A = [[0, I], [-K, 0]], whose
+/// zero diagonal the shifted QR iteration can cycle on), by the Schur form of `a + sigma I`,
+/// whose eigenvalues are `a`'s plus sigma, with sigma a real shift of the matrix's scale that
+/// breaks the symmetry. None if neither converges.
+fn eigenvalues(a: nalgebra::DMatrix<f64>) -> Option<nalgebra::DVector<nalgebra::Complex<f64>>> {
+    let schur = |m: nalgebra::DMatrix<f64>| {
+        nalgebra::linalg::Schur::try_new(m, f64::EPSILON, 10_000).map(|s| s.complex_eigenvalues())
+    };
+    if let Some(values) = schur(a.clone()) {
+        return Some(values);
+    }
+    let n = a.nrows();
+    let sigma = 0.1 * a.norm() / (n as f64).sqrt();
+    let shifted = a + nalgebra::DMatrix::identity(n, n) * sigma;
+    schur(shifted).map(|values| values.map(|v| v - sigma))
 }
 
 /// Largest h with |R(lambda h)| <= 1 along the ray from 0 (RK4), for eigenvalue re + i im.
@@ -1129,6 +1147,27 @@ mod stiffness_tests {
         let soft =
             QuarterCar::new(&VehicleParams::thesis_quarter(), ModelOptions::default()).unwrap();
         assert!(quarter.max_stable_dt() < 0.5 * soft.max_stable_dt());
+    }
+
+    /// Found by hypothesis: undamped (c_min = c_max = 0) with its bump stops engaged, the Schur
+    /// iteration did not converge, and the nominal car was refused as "numerically degenerate".
+    #[test]
+    fn an_undamped_car_on_its_bump_stops_has_a_limit() {
+        let mut p = VehicleParams::thesis_half();
+        for axle in &mut p.axles {
+            (axle.c_min, axle.c_max) = (0.0, 0.0);
+        }
+        let options = ModelOptions {
+            bump_stop_stiffness: 1e5,
+            travel_limit: 0.25,
+            ..ModelOptions::default()
+        };
+        let car = HalfCar::new(&p, options).unwrap();
+        let limit = car.max_stable_dt();
+        // Undamped: the limit is RK4's on the imaginary axis, 2 sqrt(2) / the wheel hop's
+        // frequency (about 70 rad/s on the tyre, a little more with the bump stop).
+        assert!(limit > 1e-2 && limit < 4.1e-2, "{limit}");
+        car.check_step("physics_dt", 1e-3).unwrap();
     }
 
     #[test]
