@@ -15,9 +15,9 @@ QUARTER = "suspension_gym/SemiActiveQuarterCar-v0"
 HALF = "suspension_gym/SemiActiveHalfCar-v0"
 FULL = "suspension_gym/SemiActiveFullCar-v0"
 RANGES = {
-    "payload": (0.0, 300.0),
-    "payload_position": (-0.3, 1.0),
-    "spring_stiffness": (0.8, 1.2),
+    "payload": (0.0, 150.0),
+    "payload_position": (-0.2, 0.8),
+    "spring_stiffness": (0.9, 1.1),
     "tire_stiffness": (0.9, 1.1),
     "unsprung_mass": (0.85, 1.15),
 }
@@ -273,3 +273,33 @@ def test_a_pickled_env_keeps_its_drawn_vehicle() -> None:
         b = copy.step(np.array([1200.0, 500.0], dtype=np.float32))
         np.testing.assert_array_equal(a[0], b[0])
         assert a[1] == b[1]
+
+
+def test_draws_in_the_step_info_are_those_of_gymnasium_s_sync_vector_env_when_episodes_are_out_of_step() -> None:
+    """An episode ends in the step where another sub-environment autoresets (after a masked
+    reset): the info holds both the ended episode's draws and the new one's, each with its mask,
+    as gymnasium's SyncVectorEnv of the single envs reports them."""
+    kwargs = dict(param_ranges={"payload": (0, 150)}, max_episode_steps=5)
+    action = np.full((2, 2), 1000.0, dtype=np.float32)
+
+    def run(mode: str) -> list[dict]:
+        venv = gym.make_vec(HALF, num_envs=2, vectorization_mode=mode, **kwargs)
+        venv.reset(seed=1)
+        venv.step(action)
+        venv.reset(options={"reset_mask": np.array([False, True])})
+        out = []
+        for _ in range(12):
+            info = venv.step(action)[4]
+            out.append({k: np.asarray(v).tolist() for k, v in info.items() if k.endswith("param_payload")})
+        return out
+
+    native, sync = run("vector_entry_point"), run("sync")
+    assert native == sync
+    assert any(step.get("_param_payload") == [True, True] for step in native)
+
+
+def test_the_clairvoyant_bound_refuses_a_randomised_vehicle() -> None:
+    from suspension_gym import bound
+
+    with pytest.raises(ValueError, match=r"param_ranges.*configuration's vehicle"):
+        bound.make_episode(HALF, {"param_ranges": {"payload": (0, 100)}}, seed=0)

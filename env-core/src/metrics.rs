@@ -167,8 +167,6 @@ impl WkFilter {
 pub struct MetricConstants<const W: usize> {
     /// Sample interval (s).
     pub dt: f64,
-    /// Suspension travel limit (m).
-    pub travel_limit: f64,
     /// The discretised Wk weighting for `dt`.
     pub wk: WkFilter,
 }
@@ -293,8 +291,11 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
             self.sum_stroke_sq[w] += square;
             stroke_sq += square;
             self.peak_stroke[w] = self.peak_stroke[w].max(stroke.abs());
-            self.overtravel_samples[w] +=
-                T::select(stroke.abs().gt(T::splat(k.travel_limit)), one, zero);
+            let beyond = T::or(
+                stroke.gt(vehicle.bump_stop_upper[w]),
+                stroke.lt(vehicle.bump_stop_lower[w]),
+            );
+            self.overtravel_samples[w] += T::select(beyond, one, zero);
             power += out.damper_force[w] * out.kinematics.stroke_velocity[w];
         }
         self.dissipated_energy += power * k.dt;

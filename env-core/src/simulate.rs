@@ -181,7 +181,6 @@ fn run<const W: usize, const S: usize>(
     let vehicle_constants = car.lane_constants::<f64>();
     let metric_constants = MetricConstants {
         dt,
-        travel_limit: config.options.travel_limit,
         wk: WkFilter::new(dt),
     };
     let mut accumulator = Accumulator::<f64, W>::new();

@@ -40,9 +40,10 @@ NOISE_BY_UNIT = {"m": 5e-4, "m/s": 0.01, "rad": 5e-4, "rad/s": 0.01}
 #: 0.5 m/s it exerts about what the thesis' damper does at c_max (1.3 kN against 1.4 kN at the
 #: front); at 0 V it exerts 0.57 kN there, where c_min gives 0.13 kN.
 MR_FORCE_SCALE = 0.5
-#: The randomised payload (kg) of the half and full car, drawn per episode: none to four
-#: passengers' or their luggage's worth, anywhere from the CG to 1.2 m behind it (rear seats and
-#: boot), with the shift of the CG and the pitch inertia it implies.
+#: The randomised payload (kg) of the full car, drawn per episode: none to four passengers' or
+#: their luggage's worth, anywhere from the CG to 1.2 m behind it (rear seats and boot), with the
+#: shift of the CG and the pitch inertia it implies. The half car (half the vehicle) carries
+#: half of it, the quarter car a quarter at its corner.
 PAYLOAD_KG = (0.0, 300.0)
 PAYLOAD_POSITION_M = (0.0, 1.2)
 
@@ -70,7 +71,8 @@ def _noise(env_id: str, observation_mode: str) -> dict[str, Any]:
 def _payload(env_id: str) -> dict[str, Any]:
     if "Quarter" in env_id:
         return {"param_ranges": {"payload": tuple(m / 4 for m in PAYLOAD_KG)}}
-    return {"param_ranges": {"payload": PAYLOAD_KG, "payload_position": PAYLOAD_POSITION_M}}
+    share = 0.5 if "HalfCar" in env_id else 1.0
+    return {"param_ranges": {"payload": tuple(m * share for m in PAYLOAD_KG), "payload_position": PAYLOAD_POSITION_M}}
 
 
 #: The variants, in the report's column order; "nominal" is the benchmark's environment.
@@ -101,9 +103,10 @@ VARIANTS = (
     ),
     Variant(
         "payload",
-        f"a payload drawn per episode, {PAYLOAD_KG[0]:g}-{PAYLOAD_KG[1]:g} kg from the CG to "
-        f"{PAYLOAD_POSITION_M[1]:g} m behind it (its CG shift and pitch inertia follow; the quarter car: a quarter "
-        "of it at its corner); the policies keep the unladen car's gains",
+        f"a payload drawn per episode, {PAYLOAD_KG[0]:g}-{PAYLOAD_KG[1]:g} kg on the whole car from the CG to "
+        f"{PAYLOAD_POSITION_M[1]:g} m behind it (the half car: half of it, the quarter car: a quarter at its corner); "
+        "its CG shift, pitch inertia and static sag follow (the bump stops stay where the unladen car has them); "
+        "the policies keep the unladen car's gains",
         lambda env_id, mode: _payload(env_id),
     ),
 )
@@ -268,9 +271,9 @@ def section(result: Mapping[str, Any]) -> list[str]:
         "that command soft damping can gain), its driver's lag, its hysteresis and, for the agents, what their "
         "action means. n/a: the policy refuses the variant (the clipped LQG's filter models a damper of known "
         "coefficient, not the MR damper). The payload column draws a vehicle per episode from the episode's seed, "
-        "the same for every policy; a laden car rides better on this reward (the heavier body accelerates less, and "
-        "the dynamic tyre load is over a larger static one), so that column is read for the order of the policies "
-        "more than for their change. The intervals of robustness.csv are of each mean, not of the paired change.",
+        "the same for every policy; a laden car rides better on the comfort terms (the heavier body accelerates "
+        "less) and its dynamic tyre load is over a larger static one, while its sag brings the bump stops closer, "
+        "so that column is read for the order of the policies as much as for their change. The intervals of robustness.csv are of each mean, not of the paired change.",
         "",
     ]
     lines += [f"- `{v['name']}`: {v['description']}" for v in result["variants"]]

@@ -198,7 +198,13 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
                 began = np.zeros(self.num_envs, dtype=np.bool_)
             self._ended = ended
             if began.any():
-                infos.update(self._parameter_infos(began))
+                # Merged with the values of the episodes that ended in this step (the same keys):
+                # each sub-environment's own, as gymnasium's vector envs merge their infos.
+                ended_values = infos if self.autoreset_mode == AutoresetMode.NEXT_STEP else {}
+                for name, value in self._parameter_infos(began).items():
+                    if name in ended_values:
+                        value = value | ended_values[name] if name.startswith("_") else np.where(began, value, ended_values[name])
+                    infos[name] = value
         if self.render_mode == "human":
             self.render()
         if self.copy:
@@ -239,7 +245,7 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
             self._view.close()
             self._view = None
 
-    def _parameter_infos(self, began: np.ndarray) -> dict[str, Any]:
+    def _parameter_infos(self, began: np.ndarray) -> dict[str, np.ndarray]:
         """The vehicle parameters drawn (``param_ranges``) for the episodes that began where
         ``began`` is set, as gymnasium's dict of arrays with ``_key`` masks (empty without)."""
         names = self.facts.parameter_names

@@ -292,6 +292,12 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                 ),
             ));
         }
+        if !config.param_ranges.is_empty() {
+            return Err(Error::invalid(
+                "param_ranges",
+                "the clairvoyant episode differentiates the configuration's vehicle: it does not draw one per episode",
+            ));
+        }
         let mut engine = Engine::<W, S>::new(config, 1, 1, 0)?;
         let mut buffers = EngineBuffers::new(&engine.shared.config, 1);
         engine.reset(Seeds::Base(seed), None, &mut buffers.obs)?;

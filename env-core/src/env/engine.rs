@@ -64,7 +64,7 @@ impl<const W: usize, const S: usize> Shared<W, S> {
         if ranges.is_empty() {
             return None;
         }
-        Vehicle::new(&ranges.apply(&self.car.params, draws), self.car.options).ok()
+        ranges.vehicle(&self.car, draws).ok()
     }
 }
 
@@ -111,7 +111,6 @@ impl<const W: usize, const S: usize> Engine<W, S> {
         };
         let metrics = MetricConstants {
             dt: physics_dt,
-            travel_limit: config.options.travel_limit,
             wk: WkFilter::new(physics_dt),
         };
         let travel = config.options.travel_limit;

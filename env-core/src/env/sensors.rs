@@ -13,8 +13,10 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::layout::{EntryKind, ObservationLayout, SENSOR_SIGNALS};
 use crate::error::{Error, Result};
-use crate::random::{EnvRng, load_rng, rng_from_seed, save_rng};
+use crate::random::{next_u64, rng_from_seed};
 use crate::serial::{Reader, Writer};
+use rand_xoshiro::SplitMix64;
+use rand_xoshiro::rand_core::SeedableRng;
 
 /// Longest delay accepted (control steps).
 pub const MAX_OBSERVATION_DELAY: usize = 1000;
@@ -165,9 +167,14 @@ fn measured_runs(layout: &ObservationLayout) -> Vec<std::ops::Range<usize>> {
 }
 
 /// One sub-environment's sensors: the noise generator and the last `delay + 1` measurements.
+///
+/// The noise comes from SplitMix64 (Steele, Lea and Flood 2014; rand_xoshiro's), seeded per
+/// episode from the ChaCha8 stream of the episode's road key: it draws a 64-bit word in about
+/// 0.5 ns where ChaCha8 takes 3 ns, and ten draws per control step were a third of the cost of
+/// the sensors' noise at N = 1024. Its one word of state is saved with the snapshot.
 #[derive(Clone, Debug)]
 pub(super) struct SensorState {
-    rng: EnvRng,
+    rng: SplitMix64,
     /// `delay + 1` rows of measurements, the newest at `newest`.
     history: Vec<f32>,
     newest: usize,
@@ -176,10 +183,15 @@ pub(super) struct SensorState {
 /// The noise generator's seed from the episode's road key (a stream of its own).
 const NOISE_STREAM: u64 = 0x6e6f_6973_655f_7331;
 
+/// The noise generator of the episode whose road key is `road_key`.
+fn noise_rng(road_key: u64) -> SplitMix64 {
+    SplitMix64::seed_from_u64(next_u64(&mut rng_from_seed(road_key ^ NOISE_STREAM)))
+}
+
 impl Default for SensorState {
     fn default() -> Self {
         Self {
-            rng: rng_from_seed(NOISE_STREAM),
+            rng: noise_rng(0),
             history: Vec::new(),
             newest: 0,
         }
@@ -189,7 +201,7 @@ impl Default for SensorState {
 impl SensorState {
     /// Start an episode whose road key is `road_key`.
     pub(super) fn begin_episode(&mut self, road_key: u64) {
-        self.rng = rng_from_seed(road_key ^ NOISE_STREAM);
+        self.rng = noise_rng(road_key);
     }
 
     /// Turn the true observation in `row` into what the agent sees: add the measurement noise,
@@ -231,7 +243,7 @@ impl SensorState {
         if sensing.is_ideal() {
             return;
         }
-        save_rng(&self.rng, w);
+        w.u64(u64::from_le_bytes(self.rng.state()));
         w.u64(self.newest as u64);
         w.f64s(&self.history.iter().map(|v| *v as f64).collect::<Vec<_>>());
     }
@@ -241,7 +253,7 @@ impl SensorState {
         if sensing.is_ideal() {
             return Ok(());
         }
-        self.rng = load_rng(r)?;
+        self.rng = SplitMix64::from_seed(r.u64()?.to_le_bytes());
         self.newest = r.u64()? as usize;
         self.history = r.f64s()?.into_iter().map(|v| v as f32).collect();
         let rows = sensing.delay + 1;

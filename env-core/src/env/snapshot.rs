@@ -133,4 +133,5 @@ impl<const W: usize, const S: usize> Engine<W, S> {
     }
 }
 
-const STATE_MAGIC: u64 = 0x5347_594d_0000_0001;
+/// The saved state's format: 2 since the sensors' noise generator is SplitMix64.
+const STATE_MAGIC: u64 = 0x5347_594d_0000_0002;

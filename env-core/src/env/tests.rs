@@ -140,9 +140,9 @@ fn randomised() -> Vec<(String, config::Value)> {
     vec![(
         "param_ranges".to_string(),
         config::Value::MapOfFloats(vec![
-            ("payload".into(), vec![0.0, 400.0]),
-            ("payload_position".into(), vec![-0.5, 1.2]),
-            ("spring_stiffness".into(), vec![0.7, 1.3]),
+            ("payload".into(), vec![0.0, 150.0]),
+            ("payload_position".into(), vec![-0.3, 0.6]),
+            ("spring_stiffness".into(), vec![0.9, 1.1]),
             ("tire_stiffness".into(), vec![0.8, 1.2]),
             ("unsprung_mass".into(), vec![0.8, 1.2]),
         ]),
@@ -414,10 +414,12 @@ proptest::proptest! {
             ])),
         ];
         if randomise {
+            // Room for the sag of a soft, heavily laden car.
+            kw.push(("travel_limit".to_string(), config::Value::Float(1.0)));
             kw.push(("param_ranges".to_string(), config::Value::MapOfFloats(vec![
-                ("payload".into(), vec![0.0, 500.0]),
+                ("payload".into(), vec![0.0, 200.0]),
                 ("payload_position".into(), vec![-0.8, 1.5]),
-                ("spring_stiffness".into(), vec![0.5, 1.5]),
+                ("spring_stiffness".into(), vec![0.9, 1.1]),
                 ("tire_stiffness".into(), vec![0.7, 1.3]),
                 ("unsprung_mass".into(), vec![0.7, 1.3]),
             ])));

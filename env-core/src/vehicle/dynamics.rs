@@ -234,6 +234,11 @@ pub struct LaneConstants<T, const W: usize> {
     pub inv_pitch_inertia: T,
     /// 1 / I_xx (1/(kg m^2)).
     pub inv_roll_inertia: T,
+    /// Stroke (m, from the static equilibrium) beyond which the bump stop acts in extension:
+    /// `travel_limit + static_sag`.
+    pub bump_stop_upper: [T; W],
+    /// Stroke (m) below which the bump stop acts in compression: `-travel_limit + static_sag`.
+    pub bump_stop_lower: [T; W],
     /// Static tyre load per wheel (N), for the metrics.
     pub static_load: [T; W],
     /// 1 / static tyre load per wheel (1/N), for the metrics.
@@ -252,6 +257,9 @@ impl<T: Real, const W: usize> LaneConstants<T, W> {
             self.tire_force_floor[w].set_lane(lane, vehicle.tire_force_floor[w]);
             self.inv_unsprung_mass[w].set_lane(lane, vehicle.inv_unsprung_mass[w]);
             self.static_load[w].set_lane(lane, vehicle.static_load[w]);
+            let (lower, upper) = vehicle.bump_stop_strokes(w);
+            self.bump_stop_upper[w].set_lane(lane, upper);
+            self.bump_stop_lower[w].set_lane(lane, lower);
             self.inv_static_load[w].set_lane(lane, vehicle.inv_static_load[w]);
         }
         self.inv_sprung_mass.set_lane(lane, vehicle.inv_sprung_mass);
@@ -301,6 +309,11 @@ pub struct Vehicle<const W: usize, const S: usize> {
     /// Lowest tyre force the road can exert on the wheel (N): -static load with lift-off,
     /// -infinity without.
     pub tire_force_floor: [f64; W],
+    /// How much further each suspension is compressed at static equilibrium than the
+    /// configuration's car's (m; zero but for a vehicle drawn by `param_ranges`, see
+    /// [`super::ParamRanges::vehicle`]): the travel limit and the bump stops stay where the
+    /// configuration's car has them, so a laden car has that much less travel in compression.
+    pub static_sag: [f64; W],
 }
 
 impl<const W: usize, const S: usize> Vehicle<W, S> {
@@ -382,6 +395,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
                     f64::NEG_INFINITY
                 }
             }),
+            static_sag: [0.0; W],
         })
     }
 
@@ -428,6 +442,20 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             inv_roll_inertia: T::splat(self.inv_roll_inertia),
             static_load: splat(&self.static_load),
             inv_static_load: splat(&self.inv_static_load),
+            bump_stop_upper: std::array::from_fn(|w| T::splat(self.bump_stop_strokes(w).1)),
+            bump_stop_lower: std::array::from_fn(|w| T::splat(self.bump_stop_strokes(w).0)),
+        }
+    }
+
+    /// The strokes (m, from this vehicle's static equilibrium) beyond which suspension `w`'s
+    /// bump stops act: (-travel_limit + static_sag, travel_limit + static_sag).
+    pub fn bump_stop_strokes(&self, w: usize) -> (f64, f64) {
+        let limit = self.options.travel_limit;
+        let sag = self.static_sag[w];
+        if sag == 0.0 {
+            (-limit, limit)
+        } else {
+            (sag - limit, sag + limit)
         }
     }
 
@@ -652,7 +680,6 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
         mut record: Option<&mut Outputs<T, W>>,
     ) -> [T; S] {
         let zero = T::splat(0.0);
-        let limit = self.options.travel_limit;
         let bump_stop_stiffness = self.options.bump_stop_stiffness;
         let has_bump_stop = bump_stop_stiffness > 0.0;
         let mut heave_force = zero;
@@ -671,9 +698,12 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             } else {
                 c[w] * kin.stroke_velocity
             };
-            // Bump stop: a stiff spring acting on the stroke beyond +/- travel_limit.
+            // Bump stop: a stiff spring acting on the stroke beyond +/- travel_limit (from the
+            // configuration's car's static position).
             let bump_stop = if has_bump_stop {
-                ((stroke - limit).max(zero) + (stroke + limit).min(zero)) * bump_stop_stiffness
+                ((stroke - k.bump_stop_upper[w]).max(zero)
+                    + (stroke - k.bump_stop_lower[w]).min(zero))
+                    * bump_stop_stiffness
             } else {
                 zero
             };

@@ -2,9 +2,10 @@
 //! drawn at its reset, the payload with the shift of the centre of gravity it implies, and
 //! factors on the stiffnesses and the unsprung masses.
 //!
-//! The draws come from their own stream, derived from the episode's road key (as the sensors'
-//! noise is), so that a seed names the same road with and without randomisation, and a reset
-//! with a seed always draws the same vehicle.
+//! The draws come from streams of their own, one per parameter, derived from the episode's road
+//! key (as the sensors' noise is), so that a seed names the same road with and without
+//! randomisation, a reset with a seed always draws the same vehicle, and a parameter's draw
+//! does not depend on which others are drawn (common random numbers across configurations).
 
 use super::{ModelKind, Vehicle, VehicleParams};
 use crate::error::{Error, Result};
@@ -139,13 +140,36 @@ impl ParamRanges {
         self.parameters().map(RandomParameter::info_name).collect()
     }
 
-    /// The episode's draws, one per range in order, from the stream of `road_key`.
+    /// The episode's draws, one per range in order, each from its parameter's stream of
+    /// `road_key`.
     pub fn draw(&self, road_key: u64) -> Vec<f64> {
-        let mut rng: EnvRng = rng_from_seed(road_key ^ VEHICLE_STREAM);
         self.ranges
             .iter()
-            .map(|&(_, low, high)| uniform_range(&mut rng, low, high))
+            .map(|&(parameter, low, high)| {
+                let stream = VEHICLE_STREAM.wrapping_add(parameter as u64);
+                let mut rng: EnvRng = rng_from_seed(road_key ^ stream);
+                uniform_range(&mut rng, low, high)
+            })
             .collect()
+    }
+
+    /// The vehicle of the draws `values` of `car`'s configuration: [`Self::apply`]'d
+    /// parameters, with its static sag against `car` (each suspension's static compression
+    /// minus `car`'s: the weight it carries over its spring stiffness), so that its bump stops
+    /// stay where `car` has them.
+    pub fn vehicle<const W: usize, const S: usize>(
+        &self,
+        car: &Vehicle<W, S>,
+        values: &[f64],
+    ) -> Result<Vehicle<W, S>> {
+        let params = self.apply(&car.params, values);
+        let mut drawn = Vehicle::<W, S>::new(&params, car.options)?;
+        let compression = |v: &Vehicle<W, S>, w: usize| {
+            let unsprung_weight = v.params.axle_of_wheel(w).unsprung_mass * super::GRAVITY;
+            (v.static_load[w] - unsprung_weight) / v.spring_stiffness[w]
+        };
+        drawn.static_sag = std::array::from_fn(|w| compression(&drawn, w) - compression(car, w));
+        Ok(drawn)
     }
 
     /// `nominal` with the drawn `values` (of [`Self::draw`]) applied.
@@ -194,9 +218,10 @@ impl ParamRanges {
         params
     }
 
-    /// Check that every vehicle the ranges can draw is valid and stable at `physics_dt`: the
-    /// vehicles at the corners of the ranges (the extremes of every parameter; the stiffest and
-    /// the lightest is among them).
+    /// Check that every vehicle the ranges can draw is valid, stable at `physics_dt` and off its
+    /// bump stops at rest (its static sag within the travel limit): the vehicles at the corners
+    /// of the ranges (the extremes of every parameter; the stiffest, the lightest and the most
+    /// laden are among them).
     pub fn check<const W: usize, const S: usize>(
         &self,
         car: &Vehicle<W, S>,
@@ -218,9 +243,20 @@ impl ParamRanges {
                     .collect::<Vec<_>>()
                     .join(", ")
             };
-            let params = self.apply(&car.params, &values);
-            Vehicle::<W, S>::new(&params, car.options)
-                .and_then(|v| v.check_step("physics_dt", physics_dt))
+            self.vehicle(car, &values)
+                .and_then(|v| {
+                    v.check_step("physics_dt", physics_dt)?;
+                    let limit = v.options.travel_limit;
+                    match v.static_sag.iter().enumerate().find(|(_, s)| s.abs() >= limit) {
+                        Some((w, sag)) => Err(Error::invalid(
+                            "travel_limit",
+                            format!(
+                                "the static sag of suspension {w} ({sag:.4} m) reaches the travel limit ({limit} m): the car would rest on its bump stops"
+                            ),
+                        )),
+                        None => Ok(()),
+                    }
+                })
                 .map_err(|e| {
                     Error::invalid(
                         "param_ranges",
@@ -268,6 +304,79 @@ mod tests {
         let total = |l: &[f64]| l.iter().sum::<f64>();
         assert!((total(&after) - total(&before) - p * crate::vehicle::GRAVITY).abs() < 1e-6);
         assert!(after[1] - before[1] > after[0] - before[0]);
+    }
+
+    /// A laden car sits lower on its springs, and its bump stops stay where the unladen car has
+    /// them: that much less travel in compression.
+    #[test]
+    fn the_static_sag_takes_travel_from_the_bump_stops() {
+        let options = ModelOptions {
+            bump_stop_stiffness: 1e5,
+            ..ModelOptions::default()
+        };
+        let car = Vehicle::<2, 8>::new(&VehicleParams::thesis_half(), options).unwrap();
+        let r = ranges(
+            ModelKind::Half,
+            &[
+                ("payload", 100.0, 100.0),
+                ("payload_position", 0.8, 0.8),
+                ("spring_stiffness", 1.2, 1.2),
+            ],
+        )
+        .unwrap();
+        let laden = r.vehicle(&car, &r.draw(0)).unwrap();
+        for w in 0..2 {
+            let unsprung = car.params.axles[w].unsprung_mass * crate::vehicle::GRAVITY;
+            let before = (car.static_load[w] - unsprung) / car.spring_stiffness[w];
+            let after = (laden.static_load[w] - unsprung) / (1.2 * car.spring_stiffness[w]);
+            assert!((laden.static_sag[w] - (after - before)).abs() < 1e-12);
+        }
+        // Stiffer springs carry 100 kg, mostly on the rear: the front rises, the rear sags.
+        assert!(
+            laden.static_sag[0] < 0.0 && laden.static_sag[1] > 0.0,
+            "{:?}",
+            laden.static_sag
+        );
+        // The bump stop engages at travel_limit - sag of compression, not before.
+        let limit = options.travel_limit;
+        let k = laden.lane_constants::<f64>();
+        assert_eq!(
+            laden.bump_stop_strokes(1),
+            (laden.static_sag[1] - limit, laden.static_sag[1] + limit)
+        );
+        let force_at = |stroke: f64| {
+            // The rear wheel pushed up by -stroke, the body at rest.
+            let mut s = [0.0; 8];
+            s[6] = -stroke;
+            let mut out = crate::vehicle::Outputs::zeroed();
+            laden.eval_into_with::<f64, false>(&k, &s, &[0.0; 2], &[0.0, -stroke], &mut out);
+            out.bump_stop_force[1]
+        };
+        let engaged = laden.static_sag[1] - limit;
+        assert_eq!(force_at(engaged + 1e-4), 0.0);
+        assert!(force_at(engaged - 1e-3) < 0.0);
+        assert_eq!(car.bump_stop_strokes(1), (-limit, limit));
+        // A sag beyond the travel limit would rest the car on its bump stops: refused.
+        let heavy = ranges(
+            ModelKind::Half,
+            &[("payload", 0.0, 600.0), ("payload_position", 1.5, 1.5)],
+        )
+        .unwrap();
+        let e = heavy.check(&car, 1e-3).unwrap_err().to_string();
+        assert!(e.contains("bump stops") && e.contains("payload=600"), "{e}");
+    }
+
+    #[test]
+    fn a_parameter_s_draw_does_not_depend_on_the_others() {
+        let alone = ranges(ModelKind::Half, &[("tire_stiffness", 0.8, 1.2)]).unwrap();
+        let with = ranges(
+            ModelKind::Half,
+            &[("payload", 0.0, 300.0), ("tire_stiffness", 0.8, 1.2)],
+        )
+        .unwrap();
+        for key in 0..20 {
+            assert_eq!(alone.draw(key)[0], with.draw(key)[1]);
+        }
     }
 
     #[test]
