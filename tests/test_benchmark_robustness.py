@@ -80,7 +80,8 @@ def test_each_variant_changes_what_it_says_and_the_episodes_are_paired():
     ]
     assert mine == direct["return"].tolist()
     # So is the payload: the vehicle drawn from each episode's seed, the same for every policy.
-    payload = benchmark.evaluate("passive", HALF_CAR_ID, {**condition.env_kwargs, **robustness._payload(HALF_CAR_ID)}, condition.seeds)
+    laden = {**condition.env_kwargs, **robustness._payload(HALF_CAR_ID)}
+    payload = benchmark.evaluate("passive", HALF_CAR_ID, laden, condition.seeds)
     mine = [
         e["return"]
         for e in episodes

@@ -598,7 +598,8 @@ def main(argv: list[str] | None = None) -> int:
         "--realism",
         action="store_true",
         help="instead, the native vector env at N = 1024 on 2 threads with every realism option on (sensor noise, "
-        f"a delay of 2 steps, the MR damper, a randomised payload and tyre stiffness) against the default, alternating; target >= {REALISM_TARGET:.0%}",
+        "a delay of 2 steps, the MR damper, a randomised payload and tyre stiffness) against the default, "
+        f"alternating; target >= {REALISM_TARGET:.0%}",
     )
     args = parser.parse_args(argv)
     if args.profile and not profile_available():

@@ -273,7 +273,8 @@ def section(result: Mapping[str, Any]) -> list[str]:
         "coefficient, not the MR damper). The payload column draws a vehicle per episode from the episode's seed, "
         "the same for every policy; a laden car rides better on the comfort terms (the heavier body accelerates "
         "less) and its dynamic tyre load is over a larger static one, while its sag brings the bump stops closer, "
-        "so that column is read for the order of the policies as much as for their change. The intervals of robustness.csv are of each mean, not of the paired change.",
+        "so that column is read for the order of the policies as much as for their change. "
+        "The intervals of robustness.csv are of each mean, not of the paired change.",
         "",
     ]
     lines += [f"- `{v['name']}`: {v['description']}" for v in result["variants"]]
