@@ -82,6 +82,20 @@ CONFIGURATIONS = {
             "num_threads": 2,
         },
     ),
+    "half randomised payload, stiffnesses and unsprung masses, bump stops": (
+        "suspension_gym/SemiActiveHalfCar-v0",
+        {
+            "param_ranges": {
+                "payload": (0.0, 150.0),
+                "payload_position": (-0.2, 1.0),
+                "spring_stiffness": (0.9, 1.1),
+                "tire_stiffness": (0.9, 1.1),
+                "unsprung_mass": (0.9, 1.1),
+            },
+            "bump_stop_stiffness": 2e5,
+            "episode_duration": 2.0,
+        },
+    ),
     "full bump on the left, same_step": (
         "suspension_gym/SemiActiveFullCar-v0",
         {"road": "bump", "bump_side": "left", "autoreset_mode": AutoresetMode.SAME_STEP, "episode_duration": 3.0},
