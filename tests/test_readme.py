@@ -117,4 +117,4 @@ def test_the_robustness_at_a_glance_is_the_recorded_one():
     payload = {p: float(r["mean_return"]) for (p, v), r in rows.items() if v == "payload"}
     assert laden == mean("clipped_lqr:tuned", "payload") and max(payload, key=payload.__getitem__) == "clipped_lqr:tuned"
     rises = [-float(rows[(p, "payload")]["change_pct"]) for p in payload]
-    assert "by 14-17 %" in glance and all(14.0 <= round(x) <= 17.0 for x in rises)
+    assert "by 8-10 %" in glance and all(8.0 <= round(x) <= 10.0 for x in rises)
