@@ -137,7 +137,7 @@ REALISM_KWARGS: dict = {
     "observation_noise": dict(SENSOR_NOISE),
     "observation_delay": 2,
     "damper_model": "mr",
-    "param_ranges": {"payload": (0.0, 300.0), "payload_position": (0.0, 1.2), "tire_stiffness": (0.9, 1.1)},
+    "param_ranges": {"payload": (0.0, 150.0), "payload_position": (0.0, 1.2), "tire_stiffness": (0.9, 1.1)},
 }
 #: The realism target: with every option on, at least this fraction of the default's rate.
 REALISM_TARGET = 0.70

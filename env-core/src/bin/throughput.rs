@@ -75,7 +75,7 @@ fn option_keywords(option: &str) -> Vec<(String, Value)> {
         "randomised" => vec![(
             "param_ranges".to_string(),
             Value::MapOfFloats(vec![
-                ("payload".to_string(), vec![0.0, 300.0]),
+                ("payload".to_string(), vec![0.0, 100.0]),
                 ("tire_stiffness".to_string(), vec![0.9, 1.1]),
             ]),
         )],
