@@ -42,7 +42,7 @@ NOISE_BY_UNIT = {"m": 5e-4, "m/s": 0.01, "rad": 5e-4, "rad/s": 0.01}
 MR_FORCE_SCALE = 0.5
 #: The randomised payload (kg) of the full car, drawn per episode: none to four passengers' or
 #: their luggage's worth, anywhere from the CG to 1.2 m behind it (rear seats and boot), with the
-#: shift of the CG and the pitch inertia it implies. The half car (half the vehicle) carries
+#: shift of the CG and the body's inertia it implies. The half car (half the vehicle) carries
 #: half of it, the quarter car a quarter at its corner.
 PAYLOAD_KG = (0.0, 300.0)
 PAYLOAD_POSITION_M = (0.0, 1.2)
@@ -105,7 +105,8 @@ VARIANTS = (
         "payload",
         f"a payload drawn per episode, {PAYLOAD_KG[0]:g}-{PAYLOAD_KG[1]:g} kg on the whole car from the CG to "
         f"{PAYLOAD_POSITION_M[1]:g} m behind it (the half car: half of it, the quarter car: a quarter at its corner); "
-        "its CG shift, pitch inertia and static sag follow (the bump stops stay where the unladen car has them); "
+        "the shift of its CG, the body's inertia and the static sag follow (the bump stops stay where the unladen "
+        "car has them); "
         "the policies keep the unladen car's gains",
         lambda env_id, mode: _payload(env_id),
     ),
