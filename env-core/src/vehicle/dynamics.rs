@@ -246,27 +246,30 @@ pub struct LaneConstants<T, const W: usize> {
 }
 
 impl<T: Real, const W: usize> LaneConstants<T, W> {
-    /// Lane `lane` of every constant set to `vehicle`'s.
+    /// Lane `lane` of every constant set to `vehicle`'s (its [`Vehicle::lane_constants`]).
     pub fn set_lane<const S: usize>(&mut self, lane: usize, vehicle: &Vehicle<W, S>) {
-        for w in 0..W {
-            self.pitch_lever[w].set_lane(lane, vehicle.pitch_lever[w]);
-            self.roll_lever[w].set_lane(lane, vehicle.roll_lever[w]);
-            self.anti_roll_stiffness[w].set_lane(lane, vehicle.anti_roll_stiffness[w]);
-            self.spring_stiffness[w].set_lane(lane, vehicle.spring_stiffness[w]);
-            self.tire_stiffness[w].set_lane(lane, vehicle.tire_stiffness[w]);
-            self.tire_force_floor[w].set_lane(lane, vehicle.tire_force_floor[w]);
-            self.inv_unsprung_mass[w].set_lane(lane, vehicle.inv_unsprung_mass[w]);
-            self.static_load[w].set_lane(lane, vehicle.static_load[w]);
-            let (lower, upper) = vehicle.bump_stop_strokes(w);
-            self.bump_stop_upper[w].set_lane(lane, upper);
-            self.bump_stop_lower[w].set_lane(lane, lower);
-            self.inv_static_load[w].set_lane(lane, vehicle.inv_static_load[w]);
+        let v = vehicle.lane_constants::<f64>();
+        let per_wheel = [
+            (&mut self.pitch_lever, &v.pitch_lever),
+            (&mut self.roll_lever, &v.roll_lever),
+            (&mut self.anti_roll_stiffness, &v.anti_roll_stiffness),
+            (&mut self.spring_stiffness, &v.spring_stiffness),
+            (&mut self.tire_stiffness, &v.tire_stiffness),
+            (&mut self.tire_force_floor, &v.tire_force_floor),
+            (&mut self.inv_unsprung_mass, &v.inv_unsprung_mass),
+            (&mut self.bump_stop_upper, &v.bump_stop_upper),
+            (&mut self.bump_stop_lower, &v.bump_stop_lower),
+            (&mut self.static_load, &v.static_load),
+            (&mut self.inv_static_load, &v.inv_static_load),
+        ];
+        for (lanes, values) in per_wheel {
+            for w in 0..W {
+                lanes[w].set_lane(lane, values[w]);
+            }
         }
-        self.inv_sprung_mass.set_lane(lane, vehicle.inv_sprung_mass);
-        self.inv_pitch_inertia
-            .set_lane(lane, vehicle.inv_pitch_inertia);
-        self.inv_roll_inertia
-            .set_lane(lane, vehicle.inv_roll_inertia);
+        self.inv_sprung_mass.set_lane(lane, v.inv_sprung_mass);
+        self.inv_pitch_inertia.set_lane(lane, v.inv_pitch_inertia);
+        self.inv_roll_inertia.set_lane(lane, v.inv_roll_inertia);
     }
 }
 
@@ -429,6 +432,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     #[inline(always)]
     pub fn lane_constants<T: Real>(&self) -> LaneConstants<T, W> {
         let splat = |values: &[f64; W]| -> [T; W] { std::array::from_fn(|w| T::splat(values[w])) };
+        let limit = self.options.travel_limit;
         LaneConstants {
             pitch_lever: splat(&self.pitch_lever),
             roll_lever: splat(&self.roll_lever),
@@ -442,8 +446,8 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
             inv_roll_inertia: T::splat(self.inv_roll_inertia),
             static_load: splat(&self.static_load),
             inv_static_load: splat(&self.inv_static_load),
-            bump_stop_upper: std::array::from_fn(|w| T::splat(self.bump_stop_strokes(w).1)),
-            bump_stop_lower: std::array::from_fn(|w| T::splat(self.bump_stop_strokes(w).0)),
+            bump_stop_upper: std::array::from_fn(|w| T::splat(self.static_sag[w] + limit)),
+            bump_stop_lower: std::array::from_fn(|w| T::splat(self.static_sag[w] - limit)),
         }
     }
 
@@ -451,12 +455,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     /// bump stops act: (-travel_limit + static_sag, travel_limit + static_sag).
     pub fn bump_stop_strokes(&self, w: usize) -> (f64, f64) {
         let limit = self.options.travel_limit;
-        let sag = self.static_sag[w];
-        if sag == 0.0 {
-            (-limit, limit)
-        } else {
-            (sag - limit, sag + limit)
-        }
+        (self.static_sag[w] - limit, self.static_sag[w] + limit)
     }
 
     /// Kinematic signals at suspension `w` of the state `s` (the per-wheel values of
