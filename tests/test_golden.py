@@ -96,6 +96,14 @@ CONFIGURATIONS = {
             "episode_duration": 2.0,
         },
     ),
+    "half mr damper, normalized, bump stops": (
+        "suspension_gym/SemiActiveHalfCar-v0",
+        {"damper_model": "mr", "normalize_actions": True, "bump_stop_stiffness": 2e5, "episode_duration": 2.0},
+    ),
+    "quarter asymmetric damper, lag": (
+        "suspension_gym/SemiActiveQuarterCar-v0",
+        {"damper_model": "asymmetric", "compression_ratio": 0.4, "damper_tau": 0.008, "episode_duration": 2.0},
+    ),
     "full bump on the left, same_step": (
         "suspension_gym/SemiActiveFullCar-v0",
         {"road": "bump", "bump_side": "left", "autoreset_mode": AutoresetMode.SAME_STEP, "episode_duration": 3.0},

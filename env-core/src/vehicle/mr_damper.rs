@@ -29,11 +29,15 @@
 //!   `c_eff = c0 c1 / (c0 + c1)` and `F_h = c1 / (c0 + c1) (alpha z + k0 (x - y)) + k1 x` (the
 //!   force equation with y' substituted), `x` the stroke at the start of the step.
 //! - After the step, `y` and `z` advance over it with the stroke moving linearly between its
-//!   values at the start and the end, in [`MrDamper::SUBSTEPS`] sub-steps: `x' - y'` from the
-//!   internal displacement's equation, then `z` by the exact solution of the Bouc-Wen equation
-//!   (n = 2, gamma = beta) over the sub-step's relative displacement. That equation is stiff
-//!   (its rate reaches 5e4 1/s at 1 m/s), far beyond what an explicit step of 1 ms can follow;
-//!   its exact solution is unconditionally stable and keeps |z| within its saturation.
+//!   values at the start and the end ([`MrDamper::advance`]): the fluid's relative
+//!   displacement over the step by one linearised trapezoidal step of the internal
+//!   displacement's equation (the coupling through `alpha z` is stiff, about 1600 1/s before
+//!   yield at 2.25 V), then `z` by the exact solution of the Bouc-Wen equation (n = 2,
+//!   gamma = beta) over that displacement. The Bouc-Wen equation is stiffer still (its rate
+//!   reaches 5e4 1/s at 1 m/s), far beyond what an explicit step of 1 ms can follow; its exact
+//!   solution is unconditionally stable and keeps |z| within its saturation. (The scheme
+//!   replaced four explicit sub-steps, which were as accurate on Spencer et al.'s test and
+//!   cost about half the throughput.)
 //! - Before yield the hysteresis is a stiff spring and the damper acts with about c0 + c1,
 //!   which the integrator sees one step late: `Vehicle::max_stable_dt` counts that coefficient,
 //!   so a damper too strong for the physics step is refused (from `force_scale` 3 on the
@@ -120,9 +124,6 @@ const PADE_ONE: f64 = 4.971_786_858_527_728;
 pub const SPENCER_DRIVER_TAU: f64 = 1.0 / 190.0;
 
 impl MrDamper {
-    /// Sub-steps of the hysteretic states per physics step.
-    pub const SUBSTEPS: usize = 4;
-
     /// The parameters Spencer et al. (1997) identified on their prototype damper (given there
     /// in N, cm, s and V, here in SI), every force parameter times `force_scale`:
     /// c0a = 21.0 N s/cm, c0b = 3.50 N s/(cm V), k0 = 46.9 N/cm, c1a = 283 N s/cm,
@@ -200,6 +201,16 @@ impl MrDamper {
 
     /// Advance the hysteretic state of one damper over a physics step of `dt` seconds in the
     /// field `field`, the stroke moving linearly from `stroke_start` to `stroke_end` (m).
+    ///
+    /// With the stroke velocity v constant over the step, the fluid's relative displacement s
+    /// (the growth of x - y over the step) obeys one autonomous equation, from the internal
+    /// displacement's: s' = p(s) = (c1 v - alpha z(s) - k0 (r0 + s)) / (c0 + c1), with r0 the
+    /// x - y at the start and z(s) the Bouc-Wen solution along s. It is stiff:
+    /// p'(s) = -(k0 + alpha dz/ds) / (c0 + c1), about -1600 1/s before yield at 2.25 V. One
+    /// linearised trapezoidal step (the linearly implicit midpoint rule: second order and
+    /// A-stable) gives the step's relative displacement, ds = p h / (1 - p'(s) h / 2) with p
+    /// and dz/ds at the start; z then follows the exact solution over ds
+    /// ([`Self::hysteresis_after`]), and y moves by v h - ds.
     #[inline(always)]
     pub fn advance<T: Real>(
         &self,
@@ -216,20 +227,23 @@ impl MrDamper {
             inv_total,
             ..
         } = *field;
-        let h = dt / Self::SUBSTEPS as f64;
-        let velocity = (stroke_end - stroke_start) * (1.0 / dt);
-        let mut z = *hysteresis;
-        let mut y = *internal;
-        for k in 0..Self::SUBSTEPS {
-            let x = stroke_start + velocity * (k as f64 * h);
-            // x' - y' = (c1 x' - alpha z - k0 (x - y)) / (c0 + c1), from the internal
-            // displacement's equation.
-            let relative = (c1 * velocity - alpha * z - (x - y) * self.k0) * inv_total;
-            z = self.hysteresis_after(z, relative * h);
-            y += (velocity - relative) * h;
-        }
-        *hysteresis = z;
-        *internal = y;
+        let zero = T::splat(0.0);
+        let travel = stroke_end - stroke_start;
+        let velocity = travel * (1.0 / dt);
+        let z = *hysteresis;
+        let y = *internal;
+        // p = x' - y' = (c1 x' - alpha z - k0 (x - y)) / (c0 + c1).
+        let relative = (c1 * velocity - alpha * z - (stroke_start - y) * self.k0) * inv_total;
+        // dz/ds: A - 2 gamma z^2 towards saturation (z ds >= 0), A away from it.
+        let towards = (z * relative).ge(zero);
+        let slope = T::select(
+            towards,
+            z * z * (-2.0 * self.gamma) + self.a,
+            T::splat(self.a),
+        );
+        let ds = relative * dt / ((slope * alpha + self.k0) * inv_total * (0.5 * dt) + 1.0);
+        *hysteresis = self.hysteresis_after(z, ds);
+        *internal = y + travel - ds;
     }
 
     /// z after a relative displacement `ds` (m) from `z`: the exact solution of the Bouc-Wen
@@ -389,7 +403,8 @@ mod tests {
     /// 0, 0.75, 1.5 and 2.25 V (their force-time, force-displacement and force-velocity
     /// figures). The engine's scheme at its physics step (1 ms) follows the fine reference
     /// solution of the published equations over the third cycle to 1 % of the peak force (it
-    /// is within 0.3-0.6 %; with 2 sub-steps of the hysteresis instead of 4, 1.9 %).
+    /// is within 0.28-0.58 %, the error of holding the force over the step; an explicit
+    /// coupling needed 4 sub-steps for that, and with 2 it was 1.9 %).
     #[test]
     fn the_scheme_follows_the_published_equations_on_spencers_test() {
         let damper = MrDamper::spencer_1997(1.0).unwrap();
