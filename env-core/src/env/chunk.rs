@@ -5,6 +5,7 @@
 use super::buffers::StepBuffers;
 use super::engine::Shared;
 use super::road_sampling::{put_road_buffer, take_road_buffer};
+use super::sensors;
 use super::slot::Slot;
 use super::spec::{AutoresetMode, NON_FINITE_PENALTY, ObservationMode, RewardWeights};
 use super::{L, LANES};
@@ -13,6 +14,8 @@ use crate::metrics::Accumulator;
 use crate::real::Real;
 use crate::road::SynthScratch;
 use crate::vehicle::{LaneConstants, MrField, MrState, Outputs, Vehicle};
+use rand_xoshiro::SplitMix64;
+use rand_xoshiro::rand_core::SeedableRng;
 
 #[derive(Clone, Debug)]
 pub(super) struct Chunk<const W: usize, const S: usize> {
@@ -29,6 +32,9 @@ pub(super) struct Chunk<const W: usize, const S: usize> {
     pub(super) slots: Vec<Slot>,
     /// A lane whose every substep is recorded, and its record.
     pub(super) trace: Option<Trace>,
+    /// The sensors' noise of the control step, the j-th noisy entry's of lane `lane` at
+    /// `j * LANES + lane` (see [`sensors::draw_noise`]).
+    pub(super) noise: Vec<f64>,
 }
 
 /// The record of one sub-environment at every physics step (see [`Engine::set_trace`]).
@@ -213,7 +219,33 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             if lanes[lane] {
                 let row = &mut obs[lane * obs_dim..(lane + 1) * obs_dim];
                 self.write_observation(shared, lane, &out, &road, row);
-                self.slots[lane].sensors.measure(&shared.sensing, row, true);
+                self.slots[lane]
+                    .sensors
+                    .measure_alone(&shared.sensing, row, true);
+            }
+        }
+    }
+
+    /// Draw the sensors' noise of this control step for every lane that takes a measurement in
+    /// it (all but those waiting for their reset), all lanes at once.
+    #[inline(always)]
+    fn draw_noise(&mut self, shared: &Shared<W, S>) {
+        if shared.sensing.noise_words() == 0 {
+            return;
+        }
+        let measured: [bool; LANES] =
+            std::array::from_fn(|lane| lane < self.slots.len() && !self.slots[lane].pending_reset);
+        let mut generators: [SplitMix64; LANES] = std::array::from_fn(|lane| {
+            if measured[lane] {
+                self.slots[lane].sensors.generator().clone()
+            } else {
+                SplitMix64::from_seed([0; 8])
+            }
+        });
+        sensors::draw_noise(&shared.sensing, &mut generators, &mut self.noise);
+        for (lane, generator) in generators.into_iter().enumerate() {
+            if measured[lane] {
+                *self.slots[lane].sensors.generator() = generator;
             }
         }
     }
@@ -505,6 +537,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let inv_substeps = 1.0 / substeps as f64;
         // The travel term is the stroke over the travel limit.
         terms[RewardWeights::TRAVEL] = terms[RewardWeights::TRAVEL] * shared.inv_travel_sq;
+        self.draw_noise(shared);
         let mut lanes_to_reset = [false; LANES];
         for lane in 0..active {
             let slot = &mut self.slots[lane];
@@ -542,7 +575,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             self.write_observation(shared, lane, end, road_at(2 * substeps), row);
             self.slots[lane]
                 .sensors
-                .measure(&shared.sensing, row, false);
+                .measure(&shared.sensing, row, false, &self.noise, lane);
             if done {
                 self.write_info(shared, lane, &mut info[lane * n_info..(lane + 1) * n_info]);
                 info_mask[lane] = true;

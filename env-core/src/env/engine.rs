@@ -147,6 +147,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     .collect();
                 Chunk {
                     trace: None,
+                    noise: Vec::new(),
                     state: [L::splat(0.0); S],
                     coefficient: std::array::from_fn(|w| L::splat(shared.damper.c_min[w])),
                     mr: MrState::at_rest(&[L::splat(0.0); W]),

@@ -9,14 +9,13 @@
 //! earlier (the first ones of an episode repeat the measurement at the reset). The damping
 //! entries are the damper's own state, known to the controller: never noisy, never delayed.
 
-use rand_distr::{Distribution, StandardNormal};
-
+use super::LANES;
 use super::layout::{EntryKind, ObservationLayout, SENSOR_SIGNALS};
 use crate::error::{Error, Result};
 use crate::random::{next_u64, rng_from_seed};
 use crate::serial::{Reader, Writer};
 use rand_xoshiro::SplitMix64;
-use rand_xoshiro::rand_core::SeedableRng;
+use rand_xoshiro::rand_core::{Rng, SeedableRng};
 
 /// Longest delay accepted (control steps).
 pub const MAX_OBSERVATION_DELAY: usize = 1000;
@@ -143,6 +142,12 @@ impl Sensing {
         })
     }
 
+    /// The generator's words a control step's noise takes (two deviates each).
+    #[inline(always)]
+    pub(super) fn noise_words(&self) -> usize {
+        self.noisy.len().div_ceil(2)
+    }
+
     /// Whether the sensors are ideal (nothing to do).
     #[inline(always)]
     pub(super) fn is_ideal(&self) -> bool {
@@ -170,14 +175,120 @@ fn measured_runs(layout: &ObservationLayout) -> Vec<std::ops::Range<usize>> {
 ///
 /// The noise comes from SplitMix64 (Steele, Lea and Flood 2014; rand_xoshiro's), seeded per
 /// episode from the ChaCha8 stream of the episode's road key: it draws a 64-bit word in about
-/// 0.5 ns where ChaCha8 takes 3 ns, and ten draws per control step were a third of the cost of
-/// the sensors' noise at N = 1024. Its one word of state is saved with the snapshot.
+/// 0.5 ns where ChaCha8 takes 3 ns. Each word makes two deviates ([`normal_pair`]), and a
+/// chunk draws its lanes' at once ([`draw_noise`]). Its one word of state is saved with the
+/// snapshot.
 #[derive(Clone, Debug)]
 pub(super) struct SensorState {
     rng: SplitMix64,
     /// `delay + 1` rows of measurements, the newest at `newest`.
     history: Vec<f32>,
     newest: usize,
+}
+
+/// ln 2, and sqrt 2.
+const LN_2: f64 = std::f64::consts::LN_2;
+const SQRT_2: f64 = std::f64::consts::SQRT_2;
+
+/// The natural logarithm of `x`, a normal number in (0, 1] (within 1e-11): x = m 2^e with m in
+/// [sqrt(1/2), sqrt(2)), ln m = 2 artanh(s) with s = (m - 1) / (m + 1), |s| < 0.172, by its
+/// series to s^13 (fdlibm's reduction). Branch-free, so that a loop over lanes vectorises.
+#[inline(always)]
+fn ln_unit(x: f64) -> f64 {
+    const MANTISSA: u64 = (1 << 52) - 1;
+    let bits = x.to_bits();
+    let mantissa = f64::from_bits((bits & MANTISSA) | 1.0f64.to_bits());
+    let exponent = ((bits >> 52) as i64 - 1023) as f64;
+    let high = mantissa > SQRT_2;
+    let m = if high { 0.5 * mantissa } else { mantissa };
+    let exponent = exponent + if high { 1.0 } else { 0.0 };
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let series = 1.0
+        + s2 * (1.0 / 3.0
+            + s2 * (1.0 / 5.0
+                + s2 * (1.0 / 7.0 + s2 * (1.0 / 9.0 + s2 * (1.0 / 11.0 + s2 * (1.0 / 13.0))))));
+    exponent * LN_2 + 2.0 * s * series
+}
+
+/// cos and sin of `angle`, |angle| <= pi/4 (within 1e-11), by their Taylor series to the 12th
+/// and 11th power.
+#[inline(always)]
+fn cos_sin_octant(angle: f64) -> (f64, f64) {
+    let a2 = angle * angle;
+    let cos = 1.0
+        - a2 * (1.0 / 2.0)
+            * (1.0
+                - a2 * (1.0 / 12.0)
+                    * (1.0
+                        - a2 * (1.0 / 30.0)
+                            * (1.0
+                                - a2 * (1.0 / 56.0)
+                                    * (1.0 - a2 * (1.0 / 90.0) * (1.0 - a2 * (1.0 / 132.0))))));
+    let sin = angle
+        * (1.0
+            - a2 * (1.0 / 6.0)
+                * (1.0
+                    - a2 * (1.0 / 20.0)
+                        * (1.0
+                            - a2 * (1.0 / 42.0)
+                                * (1.0 - a2 * (1.0 / 72.0) * (1.0 - a2 * (1.0 / 110.0))))));
+    (cos, sin)
+}
+
+/// Two independent standard normal deviates from 64 random bits, by the Box-Muller transform
+/// (G. E. P. Box and M. E. Muller, "A note on the generation of random normal deviates", Annals
+/// of Mathematical Statistics 29, 610-611, 1958): the radius sqrt(-2 ln u) from the high 32
+/// bits (u in (0, 1] in steps of 2^-32, so |z| <= 6.66; a normal deviate lies beyond with
+/// probability 3e-11), the angle, uniform on the circle, from the low 32 (a quadrant from two
+/// bits, then an angle within +-pi/4 of its axis from the other 30).
+///
+/// Only IEEE additions, multiplications, divisions and square roots and bit operations, and no
+/// branch: a loop over lanes vectorises, and every lane width gives the same numbers.
+#[inline(always)]
+pub fn normal_pair(bits: u64) -> (f64, f64) {
+    let high = (bits >> 32) as f64;
+    let radius = (-2.0 * ln_unit((high + 1.0) * (1.0 / 4_294_967_296.0))).sqrt();
+    let quadrant = (bits >> 30) & 3;
+    let within = ((bits & ((1 << 30) - 1)) as f64 + 0.5) * (1.0 / 1_073_741_824.0) - 0.5;
+    let (cos, sin) = cos_sin_octant(within * std::f64::consts::FRAC_PI_2);
+    // Turned by `quadrant` quarter turns: (cos, sin), (-sin, cos), (-cos, -sin), (sin, -cos).
+    let odd = quadrant & 1 == 1;
+    let (first, second) = if odd { (sin, cos) } else { (cos, sin) };
+    let sign = 1u64 << 63;
+    let first_sign = if (quadrant == 1) | (quadrant == 2) {
+        sign
+    } else {
+        0
+    };
+    let second_sign = if quadrant >= 2 { sign } else { 0 };
+    (
+        f64::from_bits((radius * first).to_bits() ^ first_sign),
+        f64::from_bits((radius * second).to_bits() ^ second_sign),
+    )
+}
+
+/// Draw one control step's measurement noise of `N` sub-environments at once, from their
+/// generators `generators`: for each, [`Sensing::noise_words`] words, each two standard normal
+/// deviates ([`normal_pair`]), the j-th noisy entry's of lane `lane` into
+/// `noise[j * N + lane]`. Every lane's numbers are the ones it would draw alone; the loop over
+/// lanes vectorises.
+#[inline(always)]
+pub(super) fn draw_noise<const N: usize>(
+    sensing: &Sensing,
+    generators: &mut [SplitMix64; N],
+    noise: &mut Vec<f64>,
+) {
+    let words = sensing.noise_words();
+    noise.resize(2 * words * N, 0.0);
+    for word in 0..words {
+        let (first, second) = noise[2 * word * N..2 * (word + 1) * N].split_at_mut(N);
+        for lane in 0..N {
+            let (a, b) = normal_pair(generators[lane].next_u64());
+            first[lane] = a;
+            second[lane] = b;
+        }
+    }
 }
 
 /// The noise generator's seed from the episode's road key (a stream of its own).
@@ -204,17 +315,45 @@ impl SensorState {
         self.rng = noise_rng(road_key);
     }
 
-    /// Turn the true observation in `row` into what the agent sees: add the measurement noise,
-    /// record the measurement, and put the one `delay` steps old in the measured entries.
-    /// `fresh`: the first observation of an episode (it fills the history).
-    #[inline]
-    pub(super) fn measure(&mut self, sensing: &Sensing, row: &mut [f32], fresh: bool) {
+    /// The noise generator (see [`draw_noise`]).
+    pub(super) fn generator(&mut self) -> &mut SplitMix64 {
+        &mut self.rng
+    }
+
+    /// Add one control step's noise to `row`, drawn from this sub-environment's generator
+    /// alone, and take the measurement ([`Self::measure`]).
+    pub(super) fn measure_alone(&mut self, sensing: &Sensing, row: &mut [f32], fresh: bool) {
         if sensing.is_ideal() {
             return;
         }
-        for &i in &sensing.noisy {
-            let z: f64 = StandardNormal.sample(&mut self.rng);
-            row[i] = (row[i] as f64 + sensing.noise_std[i] * z) as f32;
+        let mut generators: [SplitMix64; LANES] =
+            std::array::from_fn(|_| SplitMix64::from_seed([0; 8]));
+        generators[0] = self.rng.clone();
+        let mut noise = Vec::new();
+        draw_noise(sensing, &mut generators, &mut noise);
+        self.rng = generators[0].clone();
+        self.measure(sensing, row, fresh, &noise, 0);
+    }
+
+    /// Turn the true observation in `row` into what the agent sees: add the measurement noise
+    /// drawn by [`draw_noise`] (lane `lane`'s: the j-th noisy entry's at
+    /// `noise[j * LANES + lane]`), record the measurement, and put the one `delay` steps old in
+    /// the measured entries. `fresh`: the first observation of an episode (it fills the
+    /// history).
+    #[inline]
+    pub(super) fn measure(
+        &mut self,
+        sensing: &Sensing,
+        row: &mut [f32],
+        fresh: bool,
+        noise: &[f64],
+        lane: usize,
+    ) {
+        if sensing.is_ideal() {
+            return;
+        }
+        for (j, &i) in sensing.noisy.iter().enumerate() {
+            row[i] = (row[i] as f64 + sensing.noise_std[i] * noise[j * LANES + lane]) as f32;
         }
         if sensing.delay == 0 {
             return;
@@ -266,5 +405,106 @@ impl SensorState {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_logarithm_sine_and_cosine_are_within_1e_11() {
+        let mut worst: f64 = 0.0;
+        let mut x = 2f64.powi(-32);
+        while x <= 1.0 {
+            worst = worst.max((ln_unit(x) - x.ln()).abs());
+            x *= 1.000_013;
+        }
+        for x in [
+            1.0,
+            SQRT_2 / 2.0,
+            0.5 * SQRT_2 - 1e-16,
+            0.75,
+            2f64.powi(-32),
+        ] {
+            worst = worst.max((ln_unit(x) - x.ln()).abs());
+        }
+        assert!(worst < 1e-11, "ln: {worst}");
+        let mut worst: f64 = 0.0;
+        for k in -100_000..=100_000 {
+            let angle = k as f64 / 100_000.0 * std::f64::consts::FRAC_PI_4;
+            let (cos, sin) = cos_sin_octant(angle);
+            worst = worst.max((cos - angle.cos()).abs().max((sin - angle.sin()).abs()));
+        }
+        assert!(worst < 1e-11, "cos, sin: {worst}");
+    }
+
+    /// 2 million deviates: their moments, tail probabilities and the independence of a pair's
+    /// two deviates are those of the standard normal distribution, within 5 standard errors.
+    #[test]
+    fn the_deviates_are_standard_normal() {
+        let mut rng = SplitMix64::seed_from_u64(7);
+        let pairs = 1_000_000;
+        let mut values = Vec::with_capacity(2 * pairs);
+        let mut product = 0.0;
+        for _ in 0..pairs {
+            let (a, b) = normal_pair(rng.next_u64());
+            product += a * b;
+            values.extend([a, b]);
+        }
+        let n = values.len() as f64;
+        let moment = |p: i32| values.iter().map(|v| v.powi(p)).sum::<f64>() / n;
+        let share = |f: &dyn Fn(f64) -> bool| values.iter().filter(|v| f(**v)).count() as f64 / n;
+        let standard_error = 1.0 / n.sqrt();
+        assert!(moment(1).abs() < 5.0 * standard_error, "mean {}", moment(1));
+        assert!((moment(2) - 1.0).abs() < 5.0 * 2f64.sqrt() * standard_error);
+        assert!(moment(3).abs() < 5.0 * 15f64.sqrt() * standard_error);
+        assert!((moment(4) - 3.0).abs() < 5.0 * 96f64.sqrt() * standard_error);
+        assert!((product / pairs as f64).abs() < 5.0 / (pairs as f64).sqrt());
+        // P(z < -2), P(z < 1), P(|z| < 0.5), P(z > 3) of the standard normal distribution.
+        for (probability, event) in [
+            (
+                0.022_750_131_948_179,
+                &(|v: f64| v < -2.0) as &dyn Fn(f64) -> bool,
+            ),
+            (0.841_344_746_068_543, &|v: f64| v < 1.0),
+            (0.382_924_922_548_026, &|v: f64| v.abs() < 0.5),
+            (0.001_349_898_031_630, &|v: f64| v > 3.0),
+        ] {
+            let error = (probability * (1.0 - probability) / n).sqrt();
+            let measured = share(event);
+            assert!(
+                (measured - probability).abs() < 5.0 * error,
+                "{measured} against {probability}"
+            );
+        }
+        assert!(values.iter().all(|v| v.is_finite() && v.abs() <= 6.67));
+    }
+
+    #[test]
+    fn the_lanes_draw_what_each_would_draw_alone() {
+        let sensing = Sensing {
+            noise_std: vec![1.0; 5],
+            noisy: (0..5).collect(),
+            delay: 0,
+            measured: vec![0..5],
+        };
+        let seeds: [u64; LANES] = std::array::from_fn(|lane| 100 + lane as u64);
+        let mut together = seeds.map(SplitMix64::seed_from_u64);
+        let mut noise = Vec::new();
+        for _ in 0..3 {
+            draw_noise(&sensing, &mut together, &mut noise);
+        }
+        for lane in 0..LANES {
+            let mut alone = [SplitMix64::seed_from_u64(seeds[lane])];
+            let mut own = Vec::new();
+            for _ in 0..3 {
+                draw_noise(&sensing, &mut alone, &mut own);
+            }
+            assert_eq!(alone[0], together[lane]);
+            for j in 0..5 {
+                assert_eq!(own[j].to_bits(), noise[j * LANES + lane].to_bits());
+            }
+        }
     }
 }

@@ -157,6 +157,32 @@ fn results_do_not_depend_on_threads_or_chunking_with_randomised_vehicles() {
     check_thread_and_chunk_invariance(mr_randomised, 1e-3);
 }
 
+/// Measurement noise on every sensor signal (an odd number of noisy entries, so that a
+/// generator word's second deviate goes unused) and a delay of 2 control steps.
+fn sensors() -> Vec<(String, config::Value)> {
+    vec![
+        (
+            "observation_noise".to_string(),
+            config::Value::Map(vec![
+                ("body_acc".into(), 0.3),
+                ("stroke_velocity".into(), 0.02),
+                ("stroke_rear".into(), 1e-3),
+            ]),
+        ),
+        ("observation_delay".to_string(), config::Value::Int(2)),
+    ]
+}
+
+#[test]
+fn results_do_not_depend_on_threads_or_chunking_with_sensor_noise_and_delay() {
+    check_thread_and_chunk_invariance(sensors(), 1.0);
+}
+
+#[test]
+fn a_restored_engine_with_sensor_noise_and_delay_continues_bit_identically() {
+    check_restore(sensors(), 1.0);
+}
+
 #[test]
 fn a_restored_engine_with_randomised_vehicles_continues_bit_identically() {
     check_restore(randomised(), 1.0);
