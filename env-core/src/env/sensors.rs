@@ -487,7 +487,7 @@ mod tests {
             noise_std: vec![1.0; 5],
             noisy: (0..5).collect(),
             delay: 0,
-            measured: vec![0..5],
+            measured: Vec::new(),
         };
         let seeds: [u64; LANES] = std::array::from_fn(|lane| 100 + lane as u64);
         let mut together = seeds.map(SplitMix64::seed_from_u64);
