@@ -171,7 +171,7 @@ fn measured_runs(layout: &ObservationLayout) -> Vec<std::ops::Range<usize>> {
     runs
 }
 
-/// One sub-environment's sensors: the noise generator and the last `delay + 1` measurements.
+/// One sub-environment's sensors: the noise generator and the last `delay` measurements.
 ///
 /// The noise comes from SplitMix64 (Steele, Lea and Flood 2014; rand_xoshiro's), seeded per
 /// episode from the ChaCha8 stream of the episode's road key: it draws a 64-bit word in about
@@ -181,9 +181,9 @@ fn measured_runs(layout: &ObservationLayout) -> Vec<std::ops::Range<usize>> {
 #[derive(Clone, Debug)]
 pub(super) struct SensorState {
     rng: SplitMix64,
-    /// `delay + 1` rows of measurements, the newest at `newest`.
+    /// `delay` rows of measurements, the oldest (taken `delay` control steps ago) at `oldest`.
     history: Vec<f32>,
-    newest: usize,
+    oldest: usize,
 }
 
 /// ln 2, and sqrt 2.
@@ -304,7 +304,7 @@ impl Default for SensorState {
         Self {
             rng: noise_rng(0),
             history: Vec::new(),
-            newest: 0,
+            oldest: 0,
         }
     }
 }
@@ -359,22 +359,29 @@ impl SensorState {
             return;
         }
         let dim = row.len();
-        let rows = sensing.delay + 1;
+        let rows = sensing.delay;
         if fresh || self.history.len() != rows * dim {
+            // The first measurement of the episode stands for the `delay` before it.
             self.history.clear();
             for _ in 0..rows {
                 self.history.extend_from_slice(row);
             }
-            self.newest = 0;
-        } else {
-            self.newest = (self.newest + 1) % rows;
-            self.history[self.newest * dim..(self.newest + 1) * dim].copy_from_slice(row);
+            self.oldest = 0;
+            return;
         }
-        let oldest = (self.newest + 1) % rows;
-        let old = &self.history[oldest * dim..(oldest + 1) * dim];
+        // The oldest measurement goes to the agent and the new one takes its place: one swap
+        // of the measured entries.
+        let oldest = &mut self.history[self.oldest * dim..(self.oldest + 1) * dim];
         for run in &sensing.measured {
-            row[run.clone()].copy_from_slice(&old[run.clone()]);
+            for i in run.clone() {
+                std::mem::swap(&mut row[i], &mut oldest[i]);
+            }
         }
+        self.oldest = if self.oldest + 1 == rows {
+            0
+        } else {
+            self.oldest + 1
+        };
     }
 
     /// Save the generator's position and the history (nothing with ideal sensors).
@@ -383,7 +390,7 @@ impl SensorState {
             return;
         }
         w.u64(u64::from_le_bytes(self.rng.state()));
-        w.u64(self.newest as u64);
+        w.u64(self.oldest as u64);
         w.f64s(&self.history.iter().map(|v| *v as f64).collect::<Vec<_>>());
     }
 
@@ -393,12 +400,12 @@ impl SensorState {
             return Ok(());
         }
         self.rng = SplitMix64::from_seed(r.u64()?.to_le_bytes());
-        self.newest = r.u64()? as usize;
+        self.oldest = r.u64()? as usize;
         self.history = r.f64s()?.into_iter().map(|v| v as f32).collect();
-        let rows = sensing.delay + 1;
+        let rows = sensing.delay;
         let full = rows * sensing.noise_std.len();
         let fits = self.history.is_empty() || self.history.len() == full;
-        if sensing.delay > 0 && (self.newest >= rows || !fits) {
+        if sensing.delay > 0 && (self.oldest >= rows || !fits) {
             return Err(Error::invalid(
                 "state",
                 "saved sensor history is inconsistent",

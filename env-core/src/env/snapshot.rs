@@ -133,5 +133,6 @@ impl<const W: usize, const S: usize> Engine<W, S> {
     }
 }
 
-/// The saved state's format: 2 since the sensors' noise generator is SplitMix64.
-const STATE_MAGIC: u64 = 0x5347_594d_0000_0002;
+/// The saved state's format: 2 since the sensors' noise generator is SplitMix64, 3 since their
+/// delay line holds `delay` measurements (not `delay + 1`).
+const STATE_MAGIC: u64 = 0x5347_594d_0000_0003;
