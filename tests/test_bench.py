@@ -167,7 +167,8 @@ def test_without_a_checkout_the_cli_says_so_plainly(monkeypatch, capsys):
 
 def test_the_realism_comparison_runs_every_option_against_the_default(capsys):
     """``python -m suspension_gym.bench --realism``: the native vector env with sensor noise, the
-    delay and the MR damper against the default, paired; the verdict is printed, not asserted
+    delay, a randomised vehicle and the MR damper (then the asymmetric one) against the default,
+    paired; the verdict is printed, not asserted
     (timing goals are checked by the benchmark scripts, never by tests)."""
     import gymnasium as gym
 
@@ -179,5 +180,8 @@ def test_the_realism_comparison_runs_every_option_against_the_default(capsys):
     assert len(result["pairs"]) == 2 and all(d > 0 and r > 0 for d, r in result["pairs"])
     assert result["ratio"] == pytest.approx(np.median([r / d for d, r in result["pairs"]]))
     assert bench.main(["--realism", "--repeats", "1", "--seconds", "0.02", "--sizes", "16"]) == 0
-    out = capsys.readouterr().out
-    assert "N = 16, 2 threads" in out and "median paired ratio" in out and "target 0.70" in out
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 2 and all("N = 16, 2 threads" in line and "target 0.70" in line for line in out)
+    assert "with the mr damper" in out[0] and "with the asymmetric damper" in out[1]
+    asymmetric = bench.realism_ratio("half", 16, 2, 0.02, 1, "asymmetric")
+    assert len(asymmetric["pairs"]) == 1 and asymmetric["realism"] > 0

@@ -141,17 +141,21 @@ REALISM_KWARGS: dict = {
 }
 #: The realism target: with every option on, at least this fraction of the default's rate.
 REALISM_TARGET = 0.70
+#: The damper models ``--realism`` measures with every other option on: the MR damper (of
+#: :data:`REALISM_KWARGS`) and the asymmetric one.
+REALISM_DAMPERS = ("mr", "asymmetric")
 
 
-def realism_ratio(model: str, n: int, threads: int, seconds: float, repeats: int) -> dict:
+def realism_ratio(model: str, n: int, threads: int, seconds: float, repeats: int, damper_model: str = "mr") -> dict:
     """The native vector env's env-steps/s with the default physics and with every realism
-    option on (:data:`REALISM_KWARGS`), alternating repetition by repetition; the median of each
-    and the median of the paired ratios."""
+    option on (:data:`REALISM_KWARGS`, the damper model `damper_model`), alternating repetition
+    by repetition; the median of each and the median of the paired ratios."""
     env_id = ENV_IDS[model]
+    kwargs = {**REALISM_KWARGS, "damper_model": damper_model}
     pairs = [
         (
             vector_env_rate(env_id, n, threads, seconds),
-            vector_env_rate(env_id, n, threads, seconds, env_kwargs=REALISM_KWARGS),
+            vector_env_rate(env_id, n, threads, seconds, env_kwargs=kwargs),
         )
         for _ in range(repeats)
     ]
@@ -598,8 +602,8 @@ def main(argv: list[str] | None = None) -> int:
         "--realism",
         action="store_true",
         help="instead, the native vector env at N = 1024 on 2 threads with every realism option on (sensor noise, "
-        "a delay of 2 steps, the MR damper, a randomised payload and tyre stiffness) against the default, "
-        f"alternating; target >= {REALISM_TARGET:.0%}",
+        "a delay of 2 steps, a randomised payload and tyre stiffness, and the MR damper, then the asymmetric one) "
+        f"against the default, alternating; target >= {REALISM_TARGET:.0%}",
     )
     args = parser.parse_args(argv)
     if args.profile and not profile_available():
@@ -612,12 +616,14 @@ def main(argv: list[str] | None = None) -> int:
         sizes = args.sizes
     if args.realism:
         n = sizes[-1] if args.sizes else 1024
-        r = realism_ratio(args.model, n, 2, seconds, repeats)
-        verdict = "met" if r["ratio"] >= REALISM_TARGET else "NOT met"
-        print(
-            f"native vector env, {args.model} car, N = {n}, 2 threads: default {_fmt(r['default'])}, every realism option "
-            f"{_fmt(r['realism'])} env-steps/s; median paired ratio {r['ratio']:.2f} (target {REALISM_TARGET:.2f}: {verdict})"
-        )
+        for damper_model in REALISM_DAMPERS:
+            r = realism_ratio(args.model, n, 2, seconds, repeats, damper_model)
+            verdict = "met" if r["ratio"] >= REALISM_TARGET else "NOT met"
+            print(
+                f"native vector env, {args.model} car, N = {n}, 2 threads: default {_fmt(r['default'])}, every realism "
+                f"option with the {damper_model} damper {_fmt(r['realism'])} env-steps/s; median paired ratio "
+                f"{r['ratio']:.2f} (target {REALISM_TARGET:.2f}: {verdict})"
+            )
         return 0
     try:
         results = run(
