@@ -404,8 +404,14 @@ impl SensorState {
         self.history = r.f64s()?.into_iter().map(|v| v as f32).collect();
         let rows = sensing.delay;
         let full = rows * sensing.noise_std.len();
-        let fits = self.history.is_empty() || self.history.len() == full;
-        if sensing.delay > 0 && (self.oldest >= rows || !fits) {
+        // Without a delay there is no history; with one, it is empty only before the first
+        // measurement.
+        let consistent = if rows == 0 {
+            self.oldest == 0 && self.history.is_empty()
+        } else {
+            self.oldest < rows && (self.history.is_empty() || self.history.len() == full)
+        };
+        if !consistent {
             return Err(Error::invalid(
                 "state",
                 "saved sensor history is inconsistent",
@@ -486,6 +492,35 @@ mod tests {
             );
         }
         assert!(values.iter().all(|v| v.is_finite() && v.abs() <= 6.67));
+    }
+
+    /// A saved history that does not fit the delay is refused: without a delay there is none,
+    /// with one it holds `delay` rows and its oldest row is one of them.
+    #[test]
+    fn an_inconsistent_saved_history_is_refused() {
+        let sensing = |delay| Sensing {
+            noise_std: vec![1.0; 3],
+            noisy: vec![0],
+            delay,
+            measured: Vec::new(),
+        };
+        let saved = |oldest: u64, history: &[f64]| {
+            let mut w = Writer::default();
+            w.u64(1);
+            w.u64(oldest);
+            w.f64s(history);
+            w.bytes
+        };
+        let load = |delay, bytes: Vec<u8>| {
+            SensorState::default().load(&sensing(delay), &mut Reader::new(&bytes))
+        };
+        assert!(load(0, saved(0, &[])).is_ok());
+        assert!(load(0, saved(7, &[])).is_err());
+        assert!(load(0, saved(0, &[1.0, 2.0])).is_err());
+        assert!(load(2, saved(1, &[0.0; 6])).is_ok());
+        assert!(load(2, saved(0, &[])).is_ok());
+        assert!(load(2, saved(2, &[0.0; 6])).is_err());
+        assert!(load(2, saved(0, &[0.0; 9])).is_err());
     }
 
     #[test]
