@@ -369,8 +369,9 @@ one command (its coefficient; for the MR damper that one's voltage at 0.5 m/s). 
 0-{sensors - 1}); `observation_mode="full"` appends the physical state and the tyre deflections
 ({len(full.names)} entries).
 `observation_noise` adds zero-mean Gaussian measurement noise (a standard deviation per signal
-or entry, seeded per episode; Box-Muller deviates, within 6.66 standard deviations) and `observation_delay` shows each measurement that many control
-steps late (the damping entries, the damper's own state, are exact and current).
+or entry, seeded per episode; Box-Muller deviates, within 6.66 standard deviations) and
+`observation_delay` shows each measurement that many control steps late (the damping entries,
+the damper's own state, are exact and current).
 
 {_table(("Num", "Observation", "Unit", "Min", "Max", "Meaning"), observation_rows)}
 
