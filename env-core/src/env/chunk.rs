@@ -575,7 +575,9 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             self.write_observation(shared, lane, end, road_at(2 * substeps), row);
             self.slots[lane]
                 .sensors
-                .measure(&shared.sensing, row, false, &self.noise, lane);
+                .measure(&shared.sensing, row, false, |j| {
+                    self.noise[j * LANES + lane]
+                });
             if done {
                 self.write_info(shared, lane, &mut info[lane * n_info..(lane + 1) * n_info]);
                 info_mask[lane] = true;

@@ -9,7 +9,6 @@
 //! earlier (the first ones of an episode repeat the measurement at the reset). The damping
 //! entries are the damper's own state, known to the controller: never noisy, never delayed.
 
-use super::LANES;
 use super::layout::{EntryKind, ObservationLayout, SENSOR_SIGNALS};
 use crate::error::{Error, Result};
 use crate::random::{next_u64, rng_from_seed};
@@ -326,18 +325,16 @@ impl SensorState {
         if sensing.is_ideal() {
             return;
         }
-        let mut generators: [SplitMix64; LANES] =
-            std::array::from_fn(|_| SplitMix64::from_seed([0; 8]));
-        generators[0] = self.rng.clone();
+        let mut generator = [self.rng.clone()];
         let mut noise = Vec::new();
-        draw_noise(sensing, &mut generators, &mut noise);
-        self.rng = generators[0].clone();
-        self.measure(sensing, row, fresh, &noise, 0);
+        draw_noise(sensing, &mut generator, &mut noise);
+        [self.rng] = generator;
+        self.measure(sensing, row, fresh, |j| noise[j]);
     }
 
     /// Turn the true observation in `row` into what the agent sees: add the measurement noise
-    /// drawn by [`draw_noise`] (lane `lane`'s: the j-th noisy entry's at
-    /// `noise[j * LANES + lane]`), record the measurement, and put the one `delay` steps old in
+    /// drawn by [`draw_noise`] (`deviate(j)`: the j-th noisy entry's standard normal deviate),
+    /// record the measurement, and put the one `delay` steps old in
     /// the measured entries. `fresh`: the first observation of an episode (it fills the
     /// history).
     #[inline]
@@ -346,14 +343,13 @@ impl SensorState {
         sensing: &Sensing,
         row: &mut [f32],
         fresh: bool,
-        noise: &[f64],
-        lane: usize,
+        deviate: impl Fn(usize) -> f64,
     ) {
         if sensing.is_ideal() {
             return;
         }
         for (j, &i) in sensing.noisy.iter().enumerate() {
-            row[i] = (row[i] as f64 + sensing.noise_std[i] * noise[j * LANES + lane]) as f32;
+            row[i] = (row[i] as f64 + sensing.noise_std[i] * deviate(j)) as f32;
         }
         if sensing.delay == 0 {
             return;
@@ -423,6 +419,7 @@ impl SensorState {
 
 #[cfg(test)]
 mod tests {
+    use super::super::LANES;
     use super::*;
 
     #[test]
