@@ -185,3 +185,15 @@ def test_the_realism_comparison_runs_every_option_against_the_default(capsys):
     assert "with the mr damper" in out[0] and "with the asymmetric damper" in out[1]
     asymmetric = bench.realism_ratio("half", 16, 2, 0.02, 1, "asymmetric")
     assert len(asymmetric["pairs"]) == 1 and asymmetric["realism"] > 0
+    assert bench.realism_kwargs("half") == bench.REALISM_KWARGS
+    # Every model the CLI offers, as a user runs it (the quarter car's payload at its corner).
+    for model, names in (("quarter", ("param_payload", "param_tire_stiffness")), ("full", None)):
+        assert bench.main(["--realism", "--model", model, "--repeats", "1", "--seconds", "0.02", "--sizes", "16"]) == 0
+        lines = capsys.readouterr().out.splitlines()
+        assert len(lines) == 2 and all(f"{model} car, N = 16" in line for line in lines)
+        if names:
+            env = gym.make_vec(
+                bench.ENV_IDS[model], num_envs=2, vectorization_mode="vector_entry_point", **bench.realism_kwargs(model)
+            )
+            assert env.get_attr("parameter_names")[0] == names
+            env.close()

@@ -37,7 +37,7 @@ import gymnasium as gym
 import numpy as np
 
 from . import ENV_IDS
-from .robustness import SENSOR_NOISE
+from .robustness import SENSOR_NOISE, payload_ranges
 
 SIZES = (1, 16, 256, 1024, 4096)
 THREADS = (1, 2)
@@ -131,13 +131,15 @@ def vector_env_rate(
     return rate
 
 
-#: Every realism option on (``--realism``): noise on every sensor signal at the benchmark's
-#: robustness levels, a measurement delay of 2 control steps and the MR damper.
+#: Every realism option on (``--realism``) for the half car: noise on every sensor signal at the
+#: benchmark's robustness levels, a measurement delay of 2 control steps, the MR damper, and the
+#: robustness section's payload with a tyre stiffness drawn within 10 % (:func:`realism_kwargs`
+#: for each model).
 REALISM_KWARGS: dict = {
     "observation_noise": dict(SENSOR_NOISE),
     "observation_delay": 2,
     "damper_model": "mr",
-    "param_ranges": {"payload": (0.0, 150.0), "payload_position": (0.0, 1.2), "tire_stiffness": (0.9, 1.1)},
+    "param_ranges": {**payload_ranges(ENV_IDS["half"]), "tire_stiffness": (0.9, 1.1)},
 }
 #: The realism target: with every option on, at least this fraction of the default's rate.
 REALISM_TARGET = 0.70
@@ -146,12 +148,20 @@ REALISM_TARGET = 0.70
 REALISM_DAMPERS = ("mr", "asymmetric")
 
 
+def realism_kwargs(model: str, damper_model: str = "mr") -> dict:
+    """Every realism option on for `model` (:data:`REALISM_KWARGS`) with the damper model
+    `damper_model`, the payload as the robustness section draws it on that model (the quarter
+    car's at its corner)."""
+    ranges = {**payload_ranges(ENV_IDS[model]), "tire_stiffness": REALISM_KWARGS["param_ranges"]["tire_stiffness"]}
+    return {**REALISM_KWARGS, "damper_model": damper_model, "param_ranges": ranges}
+
+
 def realism_ratio(model: str, n: int, threads: int, seconds: float, repeats: int, damper_model: str = "mr") -> dict:
     """The native vector env's env-steps/s with the default physics and with every realism
-    option on (:data:`REALISM_KWARGS`, the damper model `damper_model`), alternating repetition
-    by repetition; the median of each and the median of the paired ratios."""
+    option on (:func:`realism_kwargs`), alternating repetition by repetition; the median of each
+    and the median of the paired ratios."""
     env_id = ENV_IDS[model]
-    kwargs = {**REALISM_KWARGS, "damper_model": damper_model}
+    kwargs = realism_kwargs(model, damper_model)
     pairs = [
         (
             vector_env_rate(env_id, n, threads, seconds),

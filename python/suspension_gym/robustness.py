@@ -68,11 +68,18 @@ def _noise(env_id: str, observation_mode: str) -> dict[str, Any]:
     return {"observation_noise": noise}
 
 
-def _payload(env_id: str) -> dict[str, Any]:
+def payload_ranges(env_id: str) -> dict[str, tuple[float, float]]:
+    """The ``param_ranges`` of the payload column for the env `env_id`: :data:`PAYLOAD_KG` on
+    the whole car, half of it on the half car, a quarter at the quarter car's corner (which has
+    no position)."""
     if "Quarter" in env_id:
-        return {"param_ranges": {"payload": tuple(m / 4 for m in PAYLOAD_KG)}}
+        return {"payload": (PAYLOAD_KG[0] / 4, PAYLOAD_KG[1] / 4)}
     share = 0.5 if "HalfCar" in env_id else 1.0
-    return {"param_ranges": {"payload": tuple(m * share for m in PAYLOAD_KG), "payload_position": PAYLOAD_POSITION_M}}
+    return {"payload": (PAYLOAD_KG[0] * share, PAYLOAD_KG[1] * share), "payload_position": PAYLOAD_POSITION_M}
+
+
+def _payload(env_id: str) -> dict[str, Any]:
+    return {"param_ranges": payload_ranges(env_id)}
 
 
 #: The variants, in the report's column order; "nominal" is the benchmark's environment.
