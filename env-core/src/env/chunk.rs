@@ -419,17 +419,22 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let mut terms = [zero; 5];
         let mut held = self.coefficient;
         let mut out = Outputs::zeroed();
+        // The strokes at the start of the step (the MR damper's hysteresis follows them).
+        let mut stroke_start = [zero; W];
+        if MR {
+            for (w, stroke) in stroke_start.iter_mut().enumerate() {
+                *stroke = Vehicle::wheel_kinematics_of(&self.vehicle, &self.state, w).stroke;
+            }
+        }
         for sub in 0..substeps {
             held = shared.damper.respond(&mut self.coefficient, &command);
             let road0 = *road_at(2 * sub);
             // The MR damper's force over the step: its viscous coefficient in place of the
             // coefficient, and its held force.
-            let (mut coefficient, mut mr_held, mut stroke_start) = (held, [zero; W], [zero; W]);
+            let (mut coefficient, mut mr_held) = (held, [zero; W]);
             let mut fields = [MrField::zero(); W];
             if let (true, Some(mr)) = (MR, &shared.car.options.mr) {
                 for w in 0..W {
-                    stroke_start[w] =
-                        Vehicle::wheel_kinematics_of(&self.vehicle, &self.state, w).stroke;
                     fields[w] = mr.field(held[w]);
                     (coefficient[w], mr_held[w]) = mr.force_terms(
                         &fields[w],
@@ -524,6 +529,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                         stroke_end,
                         dt,
                     );
+                    stroke_start[w] = stroke_end;
                 }
             }
         }

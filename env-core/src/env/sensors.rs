@@ -170,6 +170,17 @@ fn measured_runs(layout: &ObservationLayout) -> Vec<std::ops::Range<usize>> {
     runs
 }
 
+/// One cache line of measurements (64 bytes). A sub-environment's history takes whole lines
+/// of its own: sub-environments that different threads step are written at every control
+/// step, and sharing a line would make the threads take it from each other (measured: the
+/// delay cost a thread five times more time when its histories shared lines with another's).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(64))]
+struct Line([f32; LINE]);
+
+/// The measurements in a [`Line`].
+const LINE: usize = 16;
+
 /// One sub-environment's sensors: the noise generator and the last `delay` measurements.
 ///
 /// The noise comes from SplitMix64 (Steele, Lea and Flood 2014; rand_xoshiro's), seeded per
@@ -180,8 +191,9 @@ fn measured_runs(layout: &ObservationLayout) -> Vec<std::ops::Range<usize>> {
 #[derive(Clone, Debug)]
 pub(super) struct SensorState {
     rng: SplitMix64,
-    /// `delay` rows of measurements, the oldest (taken `delay` control steps ago) at `oldest`.
-    history: Vec<f32>,
+    /// `delay` rows of measurements, the oldest (taken `delay` control steps ago) at `oldest`;
+    /// each row starts a line, and takes `dim.div_ceil(LINE)` lines for `dim` entries.
+    history: Vec<Line>,
     oldest: usize,
 }
 
@@ -189,9 +201,10 @@ pub(super) struct SensorState {
 const LN_2: f64 = std::f64::consts::LN_2;
 const SQRT_2: f64 = std::f64::consts::SQRT_2;
 
-/// The natural logarithm of `x`, a normal number in (0, 1] (within 1e-11): x = m 2^e with m in
+/// The natural logarithm of `x`, a normal number in (0, 1] (within 1e-9): x = m 2^e with m in
 /// [sqrt(1/2), sqrt(2)), ln m = 2 artanh(s) with s = (m - 1) / (m + 1), |s| < 0.172, by its
-/// series to s^13 (fdlibm's reduction). Branch-free, so that a loop over lanes vectorises.
+/// series to s^9 (fdlibm's reduction). Branch-free, so that a loop over lanes vectorises.
+/// (Its argument comes in steps of 2^-32, 2e-10: more accuracy would not be seen.)
 #[inline(always)]
 fn ln_unit(x: f64) -> f64 {
     const MANTISSA: u64 = (1 << 52) - 1;
@@ -203,15 +216,12 @@ fn ln_unit(x: f64) -> f64 {
     let exponent = exponent + if high { 1.0 } else { 0.0 };
     let s = (m - 1.0) / (m + 1.0);
     let s2 = s * s;
-    let series = 1.0
-        + s2 * (1.0 / 3.0
-            + s2 * (1.0 / 5.0
-                + s2 * (1.0 / 7.0 + s2 * (1.0 / 9.0 + s2 * (1.0 / 11.0 + s2 * (1.0 / 13.0))))));
+    let series = 1.0 + s2 * (1.0 / 3.0 + s2 * (1.0 / 5.0 + s2 * (1.0 / 7.0 + s2 * (1.0 / 9.0))));
     exponent * LN_2 + 2.0 * s * series
 }
 
-/// cos and sin of `angle`, |angle| <= pi/4 (within 1e-11), by their Taylor series to the 12th
-/// and 11th power.
+/// cos and sin of `angle`, |angle| <= pi/4 (within 2e-9), by their Taylor series to the 10th
+/// and 9th power. (The angle comes in steps of 1.5e-9: more accuracy would not be seen.)
 #[inline(always)]
 fn cos_sin_octant(angle: f64) -> (f64, f64) {
     let a2 = angle * angle;
@@ -221,17 +231,12 @@ fn cos_sin_octant(angle: f64) -> (f64, f64) {
                 - a2 * (1.0 / 12.0)
                     * (1.0
                         - a2 * (1.0 / 30.0)
-                            * (1.0
-                                - a2 * (1.0 / 56.0)
-                                    * (1.0 - a2 * (1.0 / 90.0) * (1.0 - a2 * (1.0 / 132.0))))));
+                            * (1.0 - a2 * (1.0 / 56.0) * (1.0 - a2 * (1.0 / 90.0)))));
     let sin = angle
         * (1.0
             - a2 * (1.0 / 6.0)
                 * (1.0
-                    - a2 * (1.0 / 20.0)
-                        * (1.0
-                            - a2 * (1.0 / 42.0)
-                                * (1.0 - a2 * (1.0 / 72.0) * (1.0 - a2 * (1.0 / 110.0))))));
+                    - a2 * (1.0 / 20.0) * (1.0 - a2 * (1.0 / 42.0) * (1.0 - a2 * (1.0 / 72.0)))));
     (cos, sin)
 }
 
@@ -354,23 +359,27 @@ impl SensorState {
         if sensing.delay == 0 {
             return;
         }
-        let dim = row.len();
         let rows = sensing.delay;
-        if fresh || self.history.len() != rows * dim {
+        let row_lines = row.len().div_ceil(LINE);
+        if fresh || self.history.len() != rows * row_lines {
             // The first measurement of the episode stands for the `delay` before it.
+            let mut lines = vec![Line::default(); row_lines];
+            for (line, values) in lines.iter_mut().zip(row.chunks(LINE)) {
+                line.0[..values.len()].copy_from_slice(values);
+            }
             self.history.clear();
             for _ in 0..rows {
-                self.history.extend_from_slice(row);
+                self.history.extend_from_slice(&lines);
             }
             self.oldest = 0;
             return;
         }
         // The oldest measurement goes to the agent and the new one takes its place: one swap
         // of the measured entries.
-        let oldest = &mut self.history[self.oldest * dim..(self.oldest + 1) * dim];
+        let oldest = &mut self.history[self.oldest * row_lines..(self.oldest + 1) * row_lines];
         for run in &sensing.measured {
             for i in run.clone() {
-                std::mem::swap(&mut row[i], &mut oldest[i]);
+                std::mem::swap(&mut row[i], &mut oldest[i / LINE].0[i % LINE]);
             }
         }
         self.oldest = if self.oldest + 1 == rows {
@@ -387,7 +396,15 @@ impl SensorState {
         }
         w.u64(u64::from_le_bytes(self.rng.state()));
         w.u64(self.oldest as u64);
-        w.f64s(&self.history.iter().map(|v| *v as f64).collect::<Vec<_>>());
+        let dim = sensing.noise_std.len();
+        let row_lines = dim.div_ceil(LINE);
+        let values: Vec<f64> = self
+            .history
+            .chunks(row_lines.max(1))
+            .flat_map(|lines| lines.iter().flat_map(|line| line.0).take(dim))
+            .map(f64::from)
+            .collect();
+        w.f64s(&values);
     }
 
     /// Restore [`SensorState::save`].
@@ -397,21 +414,31 @@ impl SensorState {
         }
         self.rng = SplitMix64::from_seed(r.u64()?.to_le_bytes());
         self.oldest = r.u64()? as usize;
-        self.history = r.f64s()?.into_iter().map(|v| v as f32).collect();
+        let values = r.f64s()?;
         let rows = sensing.delay;
-        let full = rows * sensing.noise_std.len();
+        let dim = sensing.noise_std.len();
         // Without a delay there is no history; with one, it is empty only before the first
         // measurement.
         let consistent = if rows == 0 {
-            self.oldest == 0 && self.history.is_empty()
+            self.oldest == 0 && values.is_empty()
         } else {
-            self.oldest < rows && (self.history.is_empty() || self.history.len() == full)
+            self.oldest < rows && (values.is_empty() || values.len() == rows * dim)
         };
         if !consistent {
             return Err(Error::invalid(
                 "state",
                 "saved sensor history is inconsistent",
             ));
+        }
+        self.history.clear();
+        for row in values.chunks(dim.max(1)) {
+            for values in row.chunks(LINE) {
+                let mut line = Line::default();
+                for (entry, value) in line.0.iter_mut().zip(values) {
+                    *entry = *value as f32;
+                }
+                self.history.push(line);
+            }
         }
         Ok(())
     }
@@ -439,14 +466,14 @@ mod tests {
         ] {
             worst = worst.max((ln_unit(x) - x.ln()).abs());
         }
-        assert!(worst < 1e-11, "ln: {worst}");
+        assert!(worst < 1e-9, "ln: {worst}");
         let mut worst: f64 = 0.0;
         for k in -100_000..=100_000 {
             let angle = k as f64 / 100_000.0 * std::f64::consts::FRAC_PI_4;
             let (cos, sin) = cos_sin_octant(angle);
             worst = worst.max((cos - angle.cos()).abs().max((sin - angle.sin()).abs()));
         }
-        assert!(worst < 1e-11, "cos, sin: {worst}");
+        assert!(worst < 2e-9, "cos, sin: {worst}");
     }
 
     /// 2 million deviates: their moments, tail probabilities and the independence of a pair's

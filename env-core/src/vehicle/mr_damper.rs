@@ -221,27 +221,23 @@ impl MrDamper {
         stroke_end: T,
         dt: f64,
     ) {
-        let MrField {
-            c1,
-            alpha,
-            inv_total,
-            ..
-        } = *field;
+        let MrField { c0, c1, alpha, .. } = *field;
         let zero = T::splat(0.0);
         let travel = stroke_end - stroke_start;
         let velocity = travel * (1.0 / dt);
         let z = *hysteresis;
         let y = *internal;
-        // p = x' - y' = (c1 x' - alpha z - k0 (x - y)) / (c0 + c1).
-        let relative = (c1 * velocity - alpha * z - (stroke_start - y) * self.k0) * inv_total;
+        // p = x' - y' = pull / (c0 + c1), pull = c1 x' - alpha z - k0 (x - y).
+        let pull = c1 * velocity - alpha * z - (stroke_start - y) * self.k0;
         // dz/ds: A - 2 gamma z^2 towards saturation (z ds >= 0), A away from it.
-        let towards = (z * relative).ge(zero);
+        let towards = (z * pull).ge(zero);
         let slope = T::select(
             towards,
             z * z * (-2.0 * self.gamma) + self.a,
             T::splat(self.a),
         );
-        let ds = relative * dt / ((slope * alpha + self.k0) * inv_total * (0.5 * dt) + 1.0);
+        // ds = p h / (1 - p'(s) h / 2), both terms times c0 + c1.
+        let ds = pull * dt / ((slope * alpha + self.k0) * (0.5 * dt) + c1 + c0);
         *hysteresis = self.hysteresis_after(z, ds);
         *internal = y + travel - ds;
     }
@@ -270,10 +266,8 @@ impl MrDamper {
         // The saturating part, over the rest.
         let x = (rest * (2.0 * self.gamma * self.a).sqrt()).min(T::splat(PADE_ONE));
         let x2 = x * x;
-        let x4 = x2 * x2;
-        let x6 = x4 * x2;
-        let p = x * (x2 * 17_325.0 + x4 * 378.0 + x6 + 135_135.0);
-        let q = x2 * 62_370.0 + x4 * 3_150.0 + x6 * 28.0 + 135_135.0;
+        let p = x * (((x2 + 378.0) * x2 + 17_325.0) * x2 + 135_135.0);
+        let q = ((x2 * 28.0 + 3_150.0) * x2 + 62_370.0) * x2 + 135_135.0;
         // r = (r0 + p/q) / (1 + r0 p/q) = (r0 q + p) / (q + r0 p).
         let r0 = w * (1.0 / saturation);
         let r = (r0 * q + p) / (r0 * p + q);
