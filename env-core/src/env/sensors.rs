@@ -171,9 +171,9 @@ fn measured_runs(layout: &ObservationLayout) -> Vec<std::ops::Range<usize>> {
 }
 
 /// One cache line of measurements (64 bytes). A sub-environment's history takes whole lines
-/// of its own: sub-environments that different threads step are written at every control
-/// step, and sharing a line would make the threads take it from each other (measured: the
-/// delay cost a thread five times more time when its histories shared lines with another's).
+/// of its own, so that no cache line holds histories that two threads write at every control
+/// step (measured with the histories packed together: one thread spent five times as long
+/// in the delay as the other; in lines of their own, 1.4 times).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C, align(64))]
 struct Line([f32; LINE]);
@@ -450,7 +450,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_logarithm_sine_and_cosine_are_within_1e_11() {
+    fn the_logarithm_sine_and_cosine_are_within_2e_9() {
         let mut worst: f64 = 0.0;
         let mut x = 2f64.powi(-32);
         while x <= 1.0 {
