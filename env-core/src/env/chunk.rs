@@ -419,7 +419,8 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         let mut terms = [zero; 5];
         let mut held = self.coefficient;
         let mut out = Outputs::zeroed();
-        // The strokes at the start of the step (the MR damper's hysteresis follows them).
+        // The strokes at the start of the physics step (the MR damper's hysteresis follows
+        // them), carried from the end of the one before.
         let mut stroke_start = [zero; W];
         if MR {
             for (w, stroke) in stroke_start.iter_mut().enumerate() {

@@ -204,7 +204,7 @@ const SQRT_2: f64 = std::f64::consts::SQRT_2;
 /// The natural logarithm of `x`, a normal number in (0, 1] (within 1e-9): x = m 2^e with m in
 /// [sqrt(1/2), sqrt(2)), ln m = 2 artanh(s) with s = (m - 1) / (m + 1), |s| < 0.172, by its
 /// series to s^9 (fdlibm's reduction). Branch-free, so that a loop over lanes vectorises.
-/// (Its argument comes in steps of 2^-32, 2e-10: more accuracy would not be seen.)
+/// (The deviates' error stays far below the float32 observation's resolution, 6e-8 relative.)
 #[inline(always)]
 fn ln_unit(x: f64) -> f64 {
     const MANTISSA: u64 = (1 << 52) - 1;
@@ -221,7 +221,7 @@ fn ln_unit(x: f64) -> f64 {
 }
 
 /// cos and sin of `angle`, |angle| <= pi/4 (within 2e-9), by their Taylor series to the 10th
-/// and 9th power. (The angle comes in steps of 1.5e-9: more accuracy would not be seen.)
+/// and 9th power. (The deviates' error stays far below the float32 observation's resolution.)
 #[inline(always)]
 fn cos_sin_octant(angle: f64) -> (f64, f64) {
     let a2 = angle * angle;
@@ -545,6 +545,43 @@ mod tests {
         assert!(load(2, saved(0, &[])).is_ok());
         assert!(load(2, saved(2, &[0.0; 6])).is_err());
         assert!(load(2, saved(0, &[0.0; 9])).is_err());
+    }
+
+    /// With rows longer than a cache line (the full car's 24 entries, the last four the damping
+    /// ones), each measured entry comes back `delay` control steps later, the damping entries at
+    /// once, and a history saved at any step loads back to the same bytes and goes on the same.
+    #[test]
+    fn rows_longer_than_a_line_are_delayed_and_saved_whole() {
+        let dim = 24;
+        let delay = 3;
+        let sensing = Sensing {
+            noise_std: vec![0.0; dim],
+            noisy: Vec::new(),
+            delay,
+            measured: vec![0..20],
+        };
+        let truth =
+            |step: usize| -> Vec<f32> { (0..dim).map(|i| (100 * step + i) as f32).collect() };
+        let mut state = SensorState::default();
+        for step in 0..10 {
+            let mut row = truth(step);
+            state.measure(&sensing, &mut row, step == 0, |_| 0.0);
+            let taken = truth(step.saturating_sub(delay));
+            for i in 0..dim {
+                let want = if i < 20 { taken[i] } else { truth(step)[i] };
+                assert_eq!(row[i], want, "step {step}, entry {i}");
+            }
+            let mut saved = Writer::default();
+            state.save(&sensing, &mut saved);
+            let mut loaded = SensorState::default();
+            loaded
+                .load(&sensing, &mut Reader::new(&saved.bytes))
+                .unwrap();
+            let mut again = Writer::default();
+            loaded.save(&sensing, &mut again);
+            assert_eq!(saved.bytes, again.bytes);
+            state = loaded;
+        }
     }
 
     #[test]
