@@ -558,7 +558,7 @@ mod tests {
             noise_std: vec![0.0; dim],
             noisy: Vec::new(),
             delay,
-            measured: vec![0..20],
+            measured: [0..20].to_vec(),
         };
         let truth =
             |step: usize| -> Vec<f32> { (0..dim).map(|i| (100 * step + i) as f32).collect() };
