@@ -558,7 +558,7 @@ mod tests {
             noise_std: vec![0.0; dim],
             noisy: Vec::new(),
             delay,
-            measured: [0..20].to_vec(),
+            measured: std::iter::once(0..20).collect(),
         };
         let truth =
             |step: usize| -> Vec<f32> { (0..dim).map(|i| (100 * step + i) as f32).collect() };
