@@ -185,7 +185,11 @@ def test_the_realism_comparison_runs_every_option_against_the_default(capsys):
     assert "with the mr damper" in out[0] and "with the asymmetric damper" in out[1]
     asymmetric = bench.realism_ratio("half", 16, 2, 0.02, 1, "asymmetric")
     assert len(asymmetric["pairs"]) == 1 and asymmetric["realism"] > 0
-    assert bench.realism_kwargs("half") == bench.REALISM_KWARGS
+    assert bench.REALISM_KWARGS["param_ranges"] == {
+        "payload": (0.0, 150.0),
+        "payload_position": (0.0, 1.2),
+        "tire_stiffness": (0.9, 1.1),
+    }
     # Every model the CLI offers, as a user runs it (the quarter car's payload at its corner).
     for model, names in (("quarter", ("param_payload", "param_tire_stiffness")), ("full", None)):
         assert bench.main(["--realism", "--model", model, "--repeats", "1", "--seconds", "0.02", "--sizes", "16"]) == 0

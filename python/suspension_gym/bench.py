@@ -131,29 +131,30 @@ def vector_env_rate(
     return rate
 
 
-#: Every realism option on (``--realism``) for the half car: noise on every sensor signal at the
-#: benchmark's robustness levels, a measurement delay of 2 control steps, the MR damper, and the
-#: robustness section's payload with a tyre stiffness drawn within 10 % (:func:`realism_kwargs`
-#: for each model).
-REALISM_KWARGS: dict = {
-    "observation_noise": dict(SENSOR_NOISE),
-    "observation_delay": 2,
-    "damper_model": "mr",
-    "param_ranges": {**payload_ranges(ENV_IDS["half"]), "tire_stiffness": (0.9, 1.1)},
-}
+#: The tyre stiffness range (relative) every ``--realism`` run draws from.
+REALISM_TIRE_STIFFNESS = (0.9, 1.1)
+
+
+def realism_kwargs(model: str, damper_model: str = "mr") -> dict:
+    """Every realism option on (``--realism``) for `model`: noise on every sensor signal at the
+    benchmark's robustness levels, a measurement delay of 2 control steps, the damper model
+    `damper_model`, and the robustness section's payload on that model (the quarter car's at its
+    corner) with a tyre stiffness drawn within 10 %."""
+    return {
+        "observation_noise": dict(SENSOR_NOISE),
+        "observation_delay": 2,
+        "damper_model": damper_model,
+        "param_ranges": {**payload_ranges(ENV_IDS[model]), "tire_stiffness": REALISM_TIRE_STIFFNESS},
+    }
+
+
+#: Every realism option on for the half car, with the MR damper (:func:`realism_kwargs`).
+REALISM_KWARGS: dict = realism_kwargs("half")
 #: The realism target: with every option on, at least this fraction of the default's rate.
 REALISM_TARGET = 0.70
 #: The damper models ``--realism`` measures with every other option on: the MR damper (of
 #: :data:`REALISM_KWARGS`) and the asymmetric one.
 REALISM_DAMPERS = ("mr", "asymmetric")
-
-
-def realism_kwargs(model: str, damper_model: str = "mr") -> dict:
-    """Every realism option on for `model` (:data:`REALISM_KWARGS`) with the damper model
-    `damper_model`, the payload as the robustness section draws it on that model (the quarter
-    car's at its corner)."""
-    ranges = {**payload_ranges(ENV_IDS[model]), "tire_stiffness": REALISM_KWARGS["param_ranges"]["tire_stiffness"]}
-    return {**REALISM_KWARGS, "damper_model": damper_model, "param_ranges": ranges}
 
 
 def realism_ratio(model: str, n: int, threads: int, seconds: float, repeats: int, damper_model: str = "mr") -> dict:
