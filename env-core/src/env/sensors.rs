@@ -181,6 +181,16 @@ struct Line([f32; LINE]);
 /// The measurements in a [`Line`].
 const LINE: usize = 16;
 
+/// Append one row of measurements `row` to `history`, in whole lines (the last one padded with
+/// zeros).
+fn push_row(history: &mut Vec<Line>, row: &[f32]) {
+    for values in row.chunks(LINE) {
+        let mut line = Line::default();
+        line.0[..values.len()].copy_from_slice(values);
+        history.push(line);
+    }
+}
+
 /// One sub-environment's sensors: the noise generator and the last `delay` measurements.
 ///
 /// The noise comes from SplitMix64 (Steele, Lea and Flood 2014; rand_xoshiro's), seeded per
@@ -363,13 +373,9 @@ impl SensorState {
         let row_lines = row.len().div_ceil(LINE);
         if fresh || self.history.len() != rows * row_lines {
             // The first measurement of the episode stands for the `delay` before it.
-            let mut lines = vec![Line::default(); row_lines];
-            for (line, values) in lines.iter_mut().zip(row.chunks(LINE)) {
-                line.0[..values.len()].copy_from_slice(values);
-            }
             self.history.clear();
             for _ in 0..rows {
-                self.history.extend_from_slice(&lines);
+                push_row(&mut self.history, row);
             }
             self.oldest = 0;
             return;
@@ -432,13 +438,8 @@ impl SensorState {
         }
         self.history.clear();
         for row in values.chunks(dim.max(1)) {
-            for values in row.chunks(LINE) {
-                let mut line = Line::default();
-                for (entry, value) in line.0.iter_mut().zip(values) {
-                    *entry = *value as f32;
-                }
-                self.history.push(line);
-            }
+            let row: Vec<f32> = row.iter().map(|v| *v as f32).collect();
+            push_row(&mut self.history, &row);
         }
         Ok(())
     }
