@@ -287,7 +287,7 @@ def collect(
     kwargs = resolve_env_kwargs(policy, env_id, env_kwargs)
     spec = env_spec_for(env_id, kwargs)
 
-    vector_kwargs = dict(kwargs, autoreset_mode=AutoresetMode.DISABLED)
+    vector_kwargs: dict[str, Any] = {**kwargs, "autoreset_mode": AutoresetMode.DISABLED}
     if num_threads is not None:
         vector_kwargs["num_threads"] = num_threads
     # Any: the native vector env (its facts, one seed per sub-environment), typed as a bare VectorEnv.
@@ -322,9 +322,8 @@ def collect(
 
 def _integer_info_names(env_id: str, env_kwargs: dict[str, Any]) -> list[str]:
     """The episode infos of the env that are counts (int64 arrays in the vector env's infos)."""
-    probe: Any = gym.make_vec(
-        env_id, num_envs=1, vectorization_mode="vector_entry_point", num_threads=1, **dict(env_kwargs, max_episode_steps=1)
-    )
+    probe_kwargs: dict[str, Any] = {**env_kwargs, "max_episode_steps": 1}
+    probe: Any = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point", num_threads=1, **probe_kwargs)
     probe.reset(seed=0)
     infos = probe.step(np.asarray(probe.action_space.sample()))[-1]
     probe.close()
