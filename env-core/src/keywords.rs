@@ -5,13 +5,15 @@
 //! The bindings turn Python objects into [`Value`]s and hand the whole keyword list to an entry
 //! point's builder ([`crate::env::EnvConfig::from_keywords`],
 //! [`crate::simulate::SimulationConfig::from_keywords`],
-//! [`crate::road::RoadProfileRequest::from_keywords`]), so that parsing, defaults and
+//! [`RoadProfileRequest::from_keywords`]), so that parsing, defaults and
 //! validation live in one place, in Rust, and every error names the keyword it is about.
 //! Unknown keywords are rejected before any value is looked at.
 
 use crate::control::{Controller, Law};
 use crate::error::{Error, Result};
-use crate::road::{Bump, BumpSide, Iso8608, RoadSpec, SpectralWeighting, TrackCoherence, Tracks};
+use crate::road::{
+    Bump, BumpSide, Iso8608, IsoRoad, RoadSpec, SpectralWeighting, TrackCoherence, Tracks,
+};
 use crate::vehicle::{ModelKind, ModelOptions, MrDamper, SPENCER_DRIVER_TAU, VehicleParams};
 
 /// A keyword argument's value.
@@ -847,4 +849,38 @@ pub const MAX_SPEED_KMH: f64 = 500.0;
 /// (the Python layer handles [`PYTHON_ENV_KEYWORDS`] itself).
 pub fn env_keywords(kind: EnvKind) -> Vec<&'static str> {
     keyword_names(ENV_KEYWORD_GROUPS, |k| kind.takes(k))
+}
+
+/// A request for the first `n_samples` heights of the ISO 8608 road of `seed`
+/// (`suspension_gym.roads.iso8608`).
+#[derive(Clone, Debug)]
+pub struct RoadProfileRequest {
+    /// The road's synthesis.
+    pub road: IsoRoad,
+    /// Samples wanted: `round(length / dx)`.
+    pub n_samples: usize,
+    /// The seed that names the road.
+    pub seed: u64,
+}
+
+impl RoadProfileRequest {
+    /// Parse the keywords of `roads.iso8608()` (see [`ROAD_PROFILE_KEYWORD_GROUPS`]): the PSD
+    /// ones, `length` (m), `dx` (m), `seed`.
+    pub fn from_keywords(entries: Vec<(String, Value)>) -> Result<RoadProfileRequest> {
+        let accepted = keyword_names(ROAD_PROFILE_KEYWORD_GROUPS, |_| true);
+        let mut kw = Kwargs::new(entries, "roads.iso8608()", &accepted)?;
+        let psd = iso_psd(&mut kw, "C")?;
+        let length = kw.f64_or("length", 250.0)?;
+        let dx = kw.f64_or("dx", DEFAULT_ROAD_DX)?;
+        let seed = seed(&mut kw)?;
+        kw.finish()?;
+        crate::error::require_positive("length", length)?;
+        let road = IsoRoad::new(psd, dx, "dx")?;
+        road.samples_for(length, "length")?;
+        Ok(RoadProfileRequest {
+            n_samples: ((length / dx).round() as usize).max(1),
+            road,
+            seed,
+        })
+    }
 }

@@ -2,12 +2,16 @@
 //! the SIMD kernel (the equations of motion, the damper, the reward and the metrics of the
 //! whole chunk in one vectorisable pass, compiled for AVX-512, AVX2 and the baseline).
 
+mod road_sampling;
+
+use road_sampling::{put_road_buffer, take_road_buffer};
+
 use super::buffers::StepBuffers;
-use super::engine::Shared;
-use super::road_sampling::{put_road_buffer, take_road_buffer};
+use super::layout::ObservationMode;
 use super::sensors;
+use super::shared::Shared;
 use super::slot::Slot;
-use super::spec::{AutoresetMode, NON_FINITE_PENALTY, ObservationMode, RewardWeights};
+use super::spec::{AutoresetMode, NON_FINITE_PENALTY, RewardWeights};
 use super::{L, LANES};
 use crate::integrate::{StageTime, rk4_advance};
 use crate::metrics::Accumulator;

@@ -4,6 +4,7 @@
 use super::buffers::{RowWidths, StepBuffers};
 use super::chunk::{Chunk, ChunkIo, Trace};
 use super::parallel::{SpinPool, run_parts, with_scratch};
+use super::shared::Shared;
 use super::slot::Slot;
 use super::spec::{AutoresetMode, EnvConfig, RoadChoice};
 use super::{L, LANES};
@@ -26,25 +27,6 @@ pub enum Seeds<'a> {
     PerEnv(&'a [u64]),
 }
 
-/// Immutable data shared by all chunks.
-#[derive(Clone, Debug)]
-pub(super) struct Shared<const W: usize, const S: usize> {
-    pub(super) config: EnvConfig,
-    pub(super) car: Vehicle<W, S>,
-    pub(super) damper: Damper<W>,
-    pub(super) generator: RoadGenerator,
-    pub(super) reference_gd_n0: f64,
-    pub(super) metrics: MetricConstants<W>,
-    pub(super) wheelbase: f64,
-    pub(super) wheels: WheelTracks<W>,
-    pub(super) physics_dt: f64,
-    pub(super) obs_dim: usize,
-    pub(super) n_info: usize,
-    pub(super) weights: [f64; 5],
-    pub(super) inv_travel_sq: f64,
-    pub(super) sensing: super::sensors::Sensing,
-}
-
 /// The engine of one model (W wheels, state length S).
 #[derive(Debug)]
 pub struct Engine<const W: usize, const S: usize> {
@@ -53,19 +35,6 @@ pub struct Engine<const W: usize, const S: usize> {
     pub(super) n_envs: usize,
     pub(super) pool: Option<SpinPool>,
     pub(super) num_threads: usize,
-}
-
-impl<const W: usize, const S: usize> Shared<W, S> {
-    /// The vehicle of the draws `draws` of `param_ranges`; None without randomisation (the
-    /// configuration's vehicle). The ranges' corners were checked when the engine was built;
-    /// should a draw inside them still be refused, the lane keeps the configuration's vehicle.
-    pub(super) fn drawn_vehicle(&self, draws: &[f64]) -> Option<Vehicle<W, S>> {
-        let ranges = &self.config.param_ranges;
-        if ranges.is_empty() {
-            return None;
-        }
-        ranges.vehicle(&self.car, draws).ok()
-    }
 }
 
 impl<const W: usize, const S: usize> Engine<W, S> {

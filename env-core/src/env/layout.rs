@@ -1,8 +1,32 @@
 //! The layout of an observation: every entry's name, unit, bounds and kind, read by the
 //! observation spaces, the baseline policies, the documentation and the Python layer alike.
 
-use super::spec::ObservationMode;
+use crate::error::{Error, Result};
 use crate::vehicle::ModelKind;
+
+/// What the observation holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ObservationMode {
+    /// Per damper: body velocity at the mount, stroke velocity, stroke, wheel velocity, body
+    /// acceleration at the mount; then each damper's coefficient normalised to [0, 1].
+    Sensors,
+    /// The sensors followed by the physical state vector and the tyre deflections.
+    Full,
+}
+
+impl ObservationMode {
+    /// Parse "sensors" / "full".
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "sensors" => Ok(Self::Sensors),
+            "full" => Ok(Self::Full),
+            other => Err(Error::invalid(
+                "observation_mode",
+                format!("must be \"sensors\" or \"full\", got {other:?}"),
+            )),
+        }
+    }
+}
 
 /// The signals measured at each damper, in observation order: (name, unit, meaning).
 pub const SENSOR_SIGNALS: [(&str, &str, &str); 5] = [

@@ -15,7 +15,7 @@
 //!
 //! The files: [`spec`] (what defines an environment, from its keywords), [`layout`] (the
 //! observation's entries), [`engine`] (the API and the one dispatch to a model), [`chunk`] (the
-//! SIMD kernel), [`road_sampling`], [`slot`] (per-sub-environment state), [`buffers`],
+//! SIMD kernel), `chunk::road_sampling`, [`slot`] (per-sub-environment state), [`buffers`],
 //! [`sensors`] (measurement noise and delay), [`snapshot`] (pickling), [`parallel`] (the fork-join pool), [`adjoint`] (the clairvoyant
 //! episode: the return of a whole action sequence and its gradient by the discrete adjoint).
 
@@ -25,9 +25,9 @@ mod chunk;
 pub mod engine;
 pub mod layout;
 pub mod parallel;
-mod road_sampling;
 pub mod roofline;
 pub mod sensors;
+mod shared;
 mod slot;
 mod snapshot;
 pub mod spec;
@@ -36,10 +36,10 @@ pub use adjoint::{ClairvoyantEpisode, ForwardResult};
 pub use buffers::{EngineBuffers, RowWidths, StepBuffers};
 pub use chunk::{TRACE_FIELDS, TRACE_WHEEL_FIELDS};
 pub use engine::{AnyEngine, Engine, EnvEngine, Seeds, new_engine};
-pub use layout::{EntryKind, ObservationEntry, ObservationLayout, SENSOR_SIGNALS};
+pub use layout::{EntryKind, ObservationEntry, ObservationLayout, ObservationMode, SENSOR_SIGNALS};
 pub use spec::{
-    AutoresetMode, COUNT_INFO, EnvConfig, EnvSettings, NON_FINITE_PENALTY, ObservationMode,
-    RewardWeights, RoadChoice,
+    AutoresetMode, COUNT_INFO, EnvConfig, EnvSettings, NON_FINITE_PENALTY, RewardWeights,
+    RoadChoice,
 };
 
 use crate::real::Lanes;

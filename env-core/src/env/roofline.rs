@@ -15,7 +15,7 @@
 use std::cell::Cell;
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
-use super::engine::Shared;
+use super::shared::Shared;
 use crate::integrate::{StageTime, rk4_advance};
 use crate::metrics::{Accumulator, WkState};
 use crate::real::Real;

@@ -1,7 +1,7 @@
 //! The per-sub-environment data outside the vectorised hot loop: its generators, its road,
 //! its episode's draws and counters.
 
-use super::engine::Shared;
+use super::shared::Shared;
 use super::spec::RoadChoice;
 use crate::keywords::road_length_needed;
 use crate::random::{EnvRng, next_u64, rng_from_seed, uniform_index, uniform_range};

@@ -2,7 +2,7 @@
 //! timing, the reward, the action and observation conventions) and its construction from the
 //! environment keywords ([`EnvConfig::from_keywords`], the tables in [`crate::keywords`]).
 
-use super::layout::ObservationLayout;
+use super::layout::{ObservationLayout, ObservationMode};
 use crate::error::{Error, Result};
 use crate::keywords::{
     EnvKind, Kwargs, MIN_STEP, PYTHON_ENV_KEYWORDS, TrackLayout, Value, env_keywords,
@@ -35,30 +35,6 @@ impl AutoresetMode {
             other => Err(Error::invalid(
                 "autoreset_mode",
                 format!("must be \"next_step\" or \"same_step\" (or \"disabled\"), got {other:?}"),
-            )),
-        }
-    }
-}
-
-/// What the observation holds.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ObservationMode {
-    /// Per damper: body velocity at the mount, stroke velocity, stroke, wheel velocity, body
-    /// acceleration at the mount; then each damper's coefficient normalised to [0, 1].
-    Sensors,
-    /// The sensors followed by the physical state vector and the tyre deflections.
-    Full,
-}
-
-impl ObservationMode {
-    /// Parse "sensors" / "full".
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "sensors" => Ok(Self::Sensors),
-            "full" => Ok(Self::Full),
-            other => Err(Error::invalid(
-                "observation_mode",
-                format!("must be \"sensors\" or \"full\", got {other:?}"),
             )),
         }
     }

@@ -1,8 +1,8 @@
 //! The road under the wheels at the stage times of a chunk's control step.
 
-use super::chunk::Chunk;
-use super::engine::Shared;
-use super::{L, LANES};
+use super::Chunk;
+use crate::env::shared::Shared;
+use crate::env::{L, LANES};
 use crate::real::Lanes;
 use crate::road::RoadProfile;
 
@@ -33,7 +33,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
     /// all lanes together, each height computed independently of the previous one (no
     /// loop-carried dependency); other roads, and windows that wrap around, lane by lane.
     #[inline(always)]
-    pub(super) fn sample_road(&self, shared: &Shared<W, S>, road_buffer: &mut [L]) {
+    pub(in crate::env) fn sample_road(&self, shared: &Shared<W, S>, road_buffer: &mut [L]) {
         const NO_ROAD: [f64; 2] = [0.0; 2];
         let active = self.slots.len();
         let count = road_buffer.len() / W;

@@ -1,0 +1,39 @@
+//! What every chunk of an engine reads and nothing writes: the configuration, the vehicle, the
+//! damper, the road generator and the constants of the metrics and the reward.
+
+use super::spec::EnvConfig;
+use crate::metrics::MetricConstants;
+use crate::road::{RoadGenerator, WheelTracks};
+use crate::vehicle::{Damper, Vehicle};
+
+/// Immutable data shared by all chunks.
+#[derive(Clone, Debug)]
+pub(super) struct Shared<const W: usize, const S: usize> {
+    pub(super) config: EnvConfig,
+    pub(super) car: Vehicle<W, S>,
+    pub(super) damper: Damper<W>,
+    pub(super) generator: RoadGenerator,
+    pub(super) reference_gd_n0: f64,
+    pub(super) metrics: MetricConstants<W>,
+    pub(super) wheelbase: f64,
+    pub(super) wheels: WheelTracks<W>,
+    pub(super) physics_dt: f64,
+    pub(super) obs_dim: usize,
+    pub(super) n_info: usize,
+    pub(super) weights: [f64; 5],
+    pub(super) inv_travel_sq: f64,
+    pub(super) sensing: super::sensors::Sensing,
+}
+
+impl<const W: usize, const S: usize> Shared<W, S> {
+    /// The vehicle of the draws `draws` of `param_ranges`; None without randomisation (the
+    /// configuration's vehicle). The ranges' corners were checked when the engine was built;
+    /// should a draw inside them still be refused, the lane keeps the configuration's vehicle.
+    pub(super) fn drawn_vehicle(&self, draws: &[f64]) -> Option<Vehicle<W, S>> {
+        let ranges = &self.config.param_ranges;
+        if ranges.is_empty() {
+            return None;
+        }
+        ranges.vehicle(&self.car, draws).ok()
+    }
+}
