@@ -1,60 +1,88 @@
-# The two commands of the README's quick start:
-#   make benchmark   set up and run the main job (classical laws and the shipped agents)
-#   make test        set up and run every test (cargo test, the lint, pytest, then pytest again with the rllib extra)
-# Each creates the virtual environment .venv if needed and (re)installs the package from this
-# checkout: Python dependencies from PyPI, the Rust extension built by maturin.
+# `make help` lists the targets. The README's quick start is `make benchmark` and `make test`;
+# each sets up what it needs from a fresh clone: the build tools (requirements/tools.txt) in
+# .venv-tools, the extension's wheel built once (target/wheel), and the venvs with their locked
+# dependencies (requirements/*.txt, refreshed by `make lock`) and that wheel.
 
 PYTHON ?= python3
 VENV ?= .venv
+RLLIB_VENV ?= .venv-rllib
+TOOLS ?= .venv-tools
+# pytest-xdist workers of the main suite (this machine has 2 cores).
+JOBS ?= 2
+
 BIN := $(VENV)/bin
+UV := $(TOOLS)/bin/uv
+MATURIN := $(TOOLS)/bin/maturin
+WHEEL_DIR := target/wheel
+UV_INSTALL = $(UV) pip install --quiet --python
 
-.PHONY: benchmark test install install-dev rust-test lint py-test py-test-rllib clean
+.DEFAULT_GOAL := help
+.PHONY: help benchmark test install install-dev install-rllib wheel rust-test lint py-test py-test-rllib lock clean
 
-$(BIN)/python:
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+help: ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  make %-14s %s\n", $$1, $$2}'
 
-install: $(BIN)/python
-	$(BIN)/python -m pip install --quiet ".[benchmark]"
-
-install-dev: $(BIN)/python
-	$(BIN)/python -m pip install --quiet ".[dev]"
-
-benchmark: install
+benchmark: install ## set up and run the benchmark (the classical laws, the shipped agents, the bounds) into results/
 	$(BIN)/python -m suspension_gym.benchmark --out results
 
-rust-test:
+test: rust-test lint py-test py-test-rllib ## set up and run every test: cargo test, the lint, pytest in both venvs
+
+$(UV): requirements/tools.txt
+	$(PYTHON) -m venv $(TOOLS)
+	$(TOOLS)/bin/python -m pip install --quiet -r requirements/tools.txt
+	touch $(UV)
+
+wheel: $(UV) ## build the extension's wheel once (target/wheel), installed in every venv
+	rm -rf $(WHEEL_DIR)
+	$(MATURIN) build --release --quiet --out $(WHEEL_DIR) --interpreter $(PYTHON)
+
+$(BIN)/python: | $(UV)
+	$(UV) venv --quiet --seed --python $(PYTHON) $(VENV)
+
+$(RLLIB_VENV)/bin/python: | $(UV)
+	$(UV) venv --quiet --seed --python $(PYTHON) $(RLLIB_VENV)
+
+install: wheel $(BIN)/python ## .venv with the benchmark's locked dependencies and the wheel
+	$(UV_INSTALL) $(BIN)/python -r requirements/benchmark.txt
+	$(UV_INSTALL) $(BIN)/python --no-deps --reinstall $(WHEEL_DIR)/*.whl
+
+install-dev: wheel $(BIN)/python ## .venv with every extra but rllib, the test and lint tools, and the wheel
+	$(UV_INSTALL) $(BIN)/python -r requirements/dev.txt
+	$(UV_INSTALL) $(BIN)/python --no-deps --reinstall $(WHEEL_DIR)/*.whl
+
+# ray pins its own, older gymnasium (1.2.2 at ray 2.61): a second venv with the rllib extra runs
+# the tests marked `rllib` (ray) and `gymnasium_compat` (the Gymnasium API against that version).
+install-rllib: wheel $(RLLIB_VENV)/bin/python ## .venv-rllib with the rllib extra, the test tools and the wheel
+	$(UV_INSTALL) $(RLLIB_VENV)/bin/python -r requirements/rllib.txt
+	$(UV_INSTALL) $(RLLIB_VENV)/bin/python --no-deps --reinstall $(WHEEL_DIR)/*.whl
+
+rust-test: ## cargo test of env-core
 	cargo test --release -p env-core
 
-# The lint: rustfmt and clippy (warnings are errors) over both crates, ruff over the Python
-# (pyproject.toml's [tool.ruff]: pycodestyle, pyflakes, import order, bugbear, pyupgrade; and its
-# formatter), mypy
-# over the package ([tool.mypy]) and stubtest of the bindings' stub _core.pyi against the module.
-lint: install-dev
+# rustfmt and clippy (warnings are errors) over both crates; ruff (pyproject.toml's [tool.ruff])
+# and its formatter; mypy over the package ([tool.mypy]) and stubtest of the hand-kept stub
+# _core.pyi against the module; import-linter's layer contracts ([tool.importlinter]).
+lint: install-dev ## rustfmt, clippy, ruff, mypy, stubtest, import-linter
 	cargo fmt --all -- --check
 	cargo clippy --release --all-targets -p env-core -p suspension-gym-python -- -D warnings
 	$(BIN)/python -m ruff check python tests examples
 	$(BIN)/python -m ruff format --check python tests examples
 	$(BIN)/python -m mypy
 	$(BIN)/python -m mypy.stubtest suspension_gym._core --mypy-config-file pyproject.toml
+	$(BIN)/lint-imports
 
-py-test: install-dev
-	$(BIN)/python -m pytest -q
+py-test: install-dev ## pytest in .venv on JOBS (2) workers: all but the tests marked rllib
+	$(BIN)/python -m pytest -q -n $(JOBS) -m "not rllib"
 
-# The suite again in a second venv with the rllib extra: ray pins its own, older gymnasium
-# (1.2.2 at ray 2.61), so the tests run against both it and the newest gymnasium (.venv).
-RLLIB_VENV ?= .venv-rllib
-
-$(RLLIB_VENV)/bin/python:
-	$(PYTHON) -m venv $(RLLIB_VENV)
-	$(RLLIB_VENV)/bin/python -m pip install --quiet --upgrade pip
-
-py-test-rllib: $(RLLIB_VENV)/bin/python
-	$(RLLIB_VENV)/bin/python -m pip install --quiet ".[dev,rllib]"
+py-test-rllib: install-rllib ## pytest in .venv-rllib: the tests marked rllib or gymnasium_compat
 	$(RLLIB_VENV)/bin/python -c "import gymnasium, ray; print('rllib venv: gymnasium', gymnasium.__version__, 'ray', ray.__version__)"
-	$(RLLIB_VENV)/bin/python -m pytest -q
+	$(RLLIB_VENV)/bin/python -m pytest -q -m "rllib or gymnasium_compat"
 
-test: rust-test lint py-test py-test-rllib
+LOCK = $(UV) pip compile --quiet --upgrade pyproject.toml --python-version 3.11
+lock: $(UV) ## refresh requirements/{dev,benchmark,rllib}.txt from pyproject.toml (newest releases)
+	$(LOCK) --extra dev -o requirements/dev.txt
+	$(LOCK) --extra benchmark -c requirements/dev.txt -o requirements/benchmark.txt
+	$(LOCK) --extra rllib --extra test -o requirements/rllib.txt
 
-clean:
-	rm -rf $(VENV) target results
+clean: ## remove the venvs, the build and the benchmark's output
+	rm -rf $(VENV) $(RLLIB_VENV) $(TOOLS) target results

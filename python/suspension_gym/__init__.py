@@ -26,11 +26,11 @@ __all__ = [
     "vehicle_params",
     "baselines",
     "benchmark",
-    "thesis",
     "HALF_CAR_ID",
     "QUARTER_CAR_ID",
     "FULL_CAR_ID",
     "ENV_IDS",
+    "MODEL_NAMES",
     "__version__",
 ]
 
@@ -42,6 +42,8 @@ QUARTER_CAR_ID = "suspension_gym/SemiActiveQuarterCar-v0"
 FULL_CAR_ID = "suspension_gym/SemiActiveFullCar-v0"
 #: The Gymnasium id of each model (the names of ``_core.model_shapes()``).
 ENV_IDS = {"quarter": QUARTER_CAR_ID, "half": HALF_CAR_ID, "full": FULL_CAR_ID}
+#: What the models read like in reports, per Gymnasium id.
+MODEL_NAMES = {env_id: f"{model} car" for model, env_id in ENV_IDS.items()}
 
 for _model, _id in ENV_IDS.items():
     _single, _vector = f"SemiActive{_model.title()}CarEnv", f"{_model.title()}CarVectorEnv"
@@ -51,7 +53,7 @@ for _model, _id in ENV_IDS.items():
         register(
             id=_id,
             entry_point=f"suspension_gym.envs:{_single}",
-            vector_entry_point=f"suspension_gym.vector:{_vector}",
+            vector_entry_point=f"suspension_gym.envs:{_vector}",
         )
 
 
@@ -109,7 +111,7 @@ def _clipped_lqr_gain(kwargs: dict[str, Any]) -> list[float]:
     the model's shape) or designed for the vehicle, flattened row-major."""
     import numpy as np
 
-    from . import baselines
+    from .policies import baselines  # on first use: the design-time maths load scipy
 
     model = kwargs.get("model", "half")
     shape = next((m for m in _core.model_shapes() if m["name"] == model), None)
@@ -133,9 +135,9 @@ def vehicle_params(model: str = "half", preset: str | None = None, params: dict 
 
 
 def __getattr__(name: str) -> Any:
-    """``suspension_gym.baselines``, ``.benchmark`` and ``.thesis`` load on first use (the
-    benchmark pulls in more than a training loop needs)."""
-    if name in ("baselines", "benchmark", "thesis"):
+    """``suspension_gym.baselines`` and ``.benchmark`` load on first use (the benchmark pulls in
+    more than a training loop needs)."""
+    if name in ("baselines", "benchmark"):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

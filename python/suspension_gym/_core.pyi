@@ -280,7 +280,7 @@ class ClairvoyantEpisode:
     """One episode of an environment configuration after ``reset(seed=seed)``, its road known in
     advance: the return as a function of the whole action sequence (steps x dampers, the
     environment's action units) and its exact gradient by the discrete adjoint of the engine's
-    step (env-core ``env/adjoint.rs``); what ``suspension_gym.bound`` optimises. For float32
+    step (env-core ``env/adjoint.rs``); what ``suspension_gym.benchmark.bound`` optimises. For float32
     actions the return is the environment's for the same seed and actions, bit for bit."""
 
     def __new__(cls, model: str, seed: int, **env_kwargs: Any) -> ClairvoyantEpisode:

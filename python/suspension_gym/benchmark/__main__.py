@@ -1,0 +1,7 @@
+"""``python -m suspension_gym.benchmark``."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

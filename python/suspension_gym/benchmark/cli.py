@@ -1,0 +1,265 @@
+"""``python -m suspension_gym.benchmark``: the benchmark's command line (see the docs' benchmark
+page, or ``--help``)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pathlib
+import sys
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .. import ENV_IDS, data
+from ..policies import baselines
+from ..policies.agents import SHIPPED_AGENTS, AgentPolicy, find_shipped_agents, load_agent
+from . import robustness
+from .bounds import compute_bounds, shipped_bounds_dirs
+from .evaluate import run_suite
+from .report import format_gap_table, format_table, summarise, write_outputs
+from .suite import HELD_OUT_SEED_BASE, HELD_OUT_SUITE, QUICK_SUITE, TUNED_SUFFIX, Suite
+
+
+def _float_list(text: str) -> tuple[float, ...]:
+    """Comma-separated numbers, e.g. ``40,60,80``; empty for an empty string."""
+    try:
+        return tuple(float(s) for s in text.split(",") if s.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers (km/h), got {text!r}") from None
+
+
+def _class_list(text: str) -> tuple[str, ...]:
+    """Comma-separated ISO 8608 road classes, e.g. ``A,B,C`` (checked by the environment)."""
+    return tuple(c.strip().upper() for c in text.split(",") if c.strip())
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as it is written, and every option's default (options whose default
+    is None say in their help what they default to)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    full, quick = Suite(), QUICK_SUITE
+    parser = argparse.ArgumentParser(prog="suspension-gym-benchmark", description=__doc__, formatter_class=HelpFormatter)
+    parser.add_argument("--out", default="results", help="directory for the report files")
+    parser.add_argument("--quick", action="store_true", help="reduced suite (class C 60 km/h, bump 60 km/h, 2 s)")
+    parser.add_argument(
+        "--held-out",
+        action="store_true",
+        help="the held-out suite: classes A-D at 30, 50, 70, 90, 110 km/h and bumps at 50, 70, 90 km/h, "
+        f"3 seeds each from {HELD_OUT_SEED_BASE} (seeds nothing else uses, speeds off the suite's grid)",
+    )
+    parser.add_argument(
+        "--agent",
+        action="append",
+        default=None,
+        metavar="PATH",
+        help=f"trained agent to include (repeatable; default: the repository's {', '.join(map(str, SHIPPED_AGENTS))} "
+        "that are there and fit the model)",
+    )
+    parser.add_argument("--no-agent", action="store_true", help="classical laws only")
+    parser.add_argument(
+        "--gains",
+        choices=("thesis", "tuned", "both"),
+        default="both",
+        help="the classical laws at the thesis' gains, at the gains tuned for the reward "
+        f"(python -m suspension_gym.tune; named law{TUNED_SUFFIX}), or both; passive (the "
+        "reference of every comparison) is always in",
+    )
+    parser.add_argument("--policies", help="comma-separated baseline laws (default: all)")
+    parser.add_argument("--model", choices=tuple(ENV_IDS), default="half", help="vehicle model")
+
+    def default(field: str) -> str:
+        values = [getattr(full, field), getattr(quick, field)]
+        values = [
+            ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in x)
+            if isinstance(x, tuple)
+            else f"{x:g}"
+            if isinstance(x, float)
+            else str(x)
+            for x in values
+        ]
+        return f"(default: {values[0]}; --quick: {values[1]})"
+
+    parser.add_argument("--classes", type=_class_list, help=f"ISO 8608 road classes, e.g. A,B {default('road_classes')}")
+    parser.add_argument("--speeds", type=_float_list, help=f"speeds in km/h, e.g. 40,60 {default('speeds_kmh')}")
+    parser.add_argument(
+        "--bump-speeds", type=_float_list, help=f"bump speeds in km/h, empty for none {default('bump_speeds_kmh')}"
+    )
+    parser.add_argument("--seeds", type=_positive_int, help=f"seeds per ISO condition {default('seeds_per_condition')}")
+    parser.add_argument("--seed-base", type=int, help=f"first evaluation seed {default('seed_base')}")
+    parser.add_argument("--duration", type=_positive_float, help=f"episode duration (s) {default('episode_duration')}")
+    parser.add_argument("--no-plots", action="store_true", help="tables only")
+    parser.add_argument(
+        "--no-robustness",
+        action="store_true",
+        help="no robustness section (else passive, each law at its tuned gains and every agent again with sensor "
+        "noise, a measurement delay, a damper lag, an asymmetric and an MR damper)",
+    )
+    parser.add_argument(
+        "--no-bound",
+        action="store_true",
+        help="no clairvoyant bounds, gap-closed tables or frontier (else cached under OUT/bounds and "
+        "looked up in the recorded ones, the package data's, first)",
+    )
+    parser.add_argument(
+        "--bounds-cache",
+        type=pathlib.Path,
+        default=None,
+        help="where to cache the bounds (default OUT/bounds; the recorded reports are made with "
+        "python/suspension_gym/data/bounds, the shipped ones)",
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+
+    if args.quick and args.held_out:
+        parser.error("argument --held-out: not allowed with --quick")
+    suite = dataclasses.replace(QUICK_SUITE) if args.quick else dataclasses.replace(HELD_OUT_SUITE) if args.held_out else Suite()
+    suite.env_id = ENV_IDS[args.model]
+    if args.classes is not None:
+        if not args.classes:
+            parser.error("argument --classes: give at least one road class")
+        suite.road_classes = args.classes
+    if args.speeds is not None:
+        if not args.speeds:
+            parser.error("argument --speeds: give at least one speed")
+        suite.speeds_kmh = args.speeds
+    if args.bump_speeds is not None:
+        suite.bump_speeds_kmh = args.bump_speeds
+    if args.seeds is not None:
+        suite.seeds_per_condition = args.seeds
+    if args.seed_base is not None:
+        suite.seed_base = args.seed_base
+    if args.duration is not None:
+        suite.episode_duration = args.duration
+    # Every condition must make an environment: the environment's own checks (speeds, seeds,
+    # durations) become usage errors before anything runs.
+    for condition in suite.conditions():
+        try:
+            gym.make(suite.env_id, disable_env_checker=True, **condition.env_kwargs).close()
+        except ValueError as error:
+            parser.error(f"condition {condition.name!r}: {error}")
+
+    names = baselines.NAMES if not args.policies else tuple(p.strip() for p in args.policies.split(",") if p.strip())
+    for name in names:
+        if name not in baselines.NAMES:
+            parser.error(f"argument --policies: unknown policy {name!r}; known: {', '.join(baselines.NAMES)}")
+    if "passive" not in names:
+        names = ("passive",) + tuple(names)
+    policies: dict[str, Any] = {}
+    if args.gains in ("thesis", "both"):
+        policies.update({name: name for name in names})
+    if args.gains in ("tuned", "both"):
+        model = baselines.env_facts(gym.make(suite.env_id, disable_env_checker=True).unwrapped)["model"]
+        try:
+            baselines.tuned_gains(model)
+        except ValueError as error:
+            if args.gains == "tuned":
+                parser.error(f"argument --gains: {error}")
+            print(f"benchmark: the laws at their thesis gains only: {error}", file=sys.stderr)
+        else:
+            policies.update({name + TUNED_SUFFIX: name + TUNED_SUFFIX for name in names})
+    if "passive" not in policies:
+        policies = {"passive": "passive", **policies}
+
+    if args.no_agent:
+        print("benchmark: no trained agents (--no-agent)", file=sys.stderr)
+    elif args.agent:
+        for path in args.agent:
+            try:
+                agent = load_agent(path)
+                agent.env_kwargs_for(suite.env_id)
+            except (ValueError, ImportError) as error:
+                parser.error(f"argument --agent: cannot benchmark {path} on the {suite.model_name}: {error}")
+            _add_agent(policies, agent, path)
+    else:
+        shipped_agents = find_shipped_agents()
+        if not shipped_agents:
+            print(
+                f"benchmark: no trained agent found (looked for {', '.join(map(str, SHIPPED_AGENTS))} in "
+                f"{data.agents_dir()}); classical laws only",
+                file=sys.stderr,
+            )
+        for shipped in shipped_agents:
+            try:
+                agent = load_agent(shipped)
+                agent.env_kwargs_for(suite.env_id)
+            except (ValueError, ImportError) as error:
+                print(f"benchmark: not including the shipped agent {shipped}: {error}", file=sys.stderr)
+            else:
+                _add_agent(policies, agent, shipped)
+
+    start = time.time()
+    print(f"benchmark: {len(policies)} policies x {len(suite.conditions())} conditions: {suite.describe()}", file=sys.stderr)
+    results = run_suite(policies, suite, progress=lambda m: print(m, file=sys.stderr))
+    out = pathlib.Path(args.out)
+    if not args.no_bound:
+        cache = args.bounds_cache if args.bounds_cache is not None else out / "bounds"
+        print(f"benchmark: clairvoyant bounds (cached in {cache}, looked up in the recorded ones first)", file=sys.stderr)
+        compute_bounds(results, cache, shipped_bounds_dirs(), progress=lambda m: print(m, file=sys.stderr))
+    robustness_result = None
+    if not args.no_robustness:
+        chosen = robustness.policies_of(policies, TUNED_SUFFIX)
+        print(
+            f"benchmark: robustness, {len(chosen)} policies x {len(robustness.VARIANTS)} variants x "
+            f"{len(robustness.conditions(suite))} conditions",
+            file=sys.stderr,
+        )
+        robustness_result = robustness.run(chosen, suite, progress=lambda m: print(m, file=sys.stderr))
+    rows = summarise(results)
+    if "gap_closed" in results:
+        print(format_gap_table(rows, markdown=False))
+        print()
+    print(format_table(rows, markdown=False))
+    if robustness_result is not None:
+        print()
+        print(robustness.format_table(robustness_result, markdown=False))
+    files = write_outputs(results, rows, out, plots=not args.no_plots, policies=policies, robustness_result=robustness_result)
+    print(f"\n{time.time() - start:.0f} s; wrote:")
+    for path in files:
+        print(f"  {path}")
+    return 0
+
+
+def _add_agent(policies: dict[str, Any], agent: AgentPolicy, path: str | pathlib.Path) -> None:
+    """Add `agent` under a name no other policy has, and say so."""
+    key = f"agent:{agent.name}"
+    if key in policies:
+        key = next(f"agent:{agent.name}#{k}" for k in range(2, len(policies) + 2) if f"agent:{agent.name}#{k}" not in policies)
+    policies[key] = agent
+    print(
+        f"benchmark: including agent {key.removeprefix('agent:')!r} ({agent.algorithm or 'unknown algorithm'}) from {path}",
+        file=sys.stderr,
+    )

@@ -1,0 +1,191 @@
+"""Every policy evaluated by the same code on the native vector env: :func:`evaluate` (one policy,
+one configuration, given seeds) and :func:`run_suite` (policies over a suite)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ..policies import baselines
+from ..policies.agents import AgentPolicy, acting_in
+from .suite import TUNED_SUFFIX, Suite
+
+
+def policy_env_kwargs(policy: Any, env_id: str) -> dict[str, Any]:
+    if isinstance(policy, baselines.Policy):
+        return policy.env_kwargs
+    if isinstance(policy, AgentPolicy):
+        return policy.env_kwargs_for(env_id)
+    return dict(getattr(policy, "env_kwargs", {}))
+
+
+def law_and_gains(name: str) -> tuple[str, str]:
+    """The law and the gains a baseline policy's name in the benchmark means: ``"skyhook_on_off"``
+    is the law at the thesis' gains, ``"skyhook_on_off" + TUNED_SUFFIX`` at the tuned ones
+    (:func:`suspension_gym.baselines.tuned_gains`). ValueError for anything else."""
+    law = name.removesuffix(TUNED_SUFFIX)
+    if law not in baselines.NAMES:
+        raise ValueError(
+            f"invalid policy {name!r}: must be one of {', '.join(baselines.NAMES)}, optionally followed "
+            f"by {TUNED_SUFFIX!r} for its tuned gains"
+        )
+    return law, "tuned" if name.endswith(TUNED_SUFFIX) else "thesis"
+
+
+def evaluate(
+    policy: Any,
+    env_id: str,
+    env_kwargs: Mapping[str, Any],
+    seeds: Sequence[int],
+    trace: bool = False,
+    record_actions: bool = False,
+) -> dict[str, Any]:
+    """Run one episode per seed (all at once, on the native vector env) and return
+    ``{"return": array, <metric>: array, ...}`` per episode, in seed order.
+
+    ``policy`` is a baseline name, a :class:`~suspension_gym.baselines.Policy`, an
+    :class:`AgentPolicy` (refused with ValueError when it does not fit `env_id`), or anything
+    with ``predict(obs) -> (actions, _)`` (then ``env_kwargs`` must fit it). With ``trace=True``
+    the first episode is also recorded at every physics step (``result["trace"]``). With
+    ``record_actions=True`` the actions stepped are returned too: ``result["actions"]`` (seeds x
+    steps x dampers, float32 as the environment takes them; NaN after a terminated episode's
+    end) and ``result["normalize_actions"]`` (whether they are in [-1, 1]).
+    """
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("invalid `seeds`: empty; give at least one seed (one episode per seed)")
+    kwargs = dict(env_kwargs)
+    if isinstance(policy, str):
+        law, gains = law_and_gains(policy)
+        kwargs.update(baselines.required_env_kwargs(law))
+    else:
+        kwargs.update(policy_env_kwargs(policy, env_id))
+    # Any: the native vector env (its trace, one seed per sub-environment), typed as a bare VectorEnv.
+    venv: Any = gym.make_vec(env_id, num_envs=len(seeds), vectorization_mode="vector_entry_point", num_threads=1, **kwargs)
+    if isinstance(policy, str):
+        policy = baselines.make(law, venv, gains=gains)
+    else:
+        policy = acting_in(policy, venv)
+    if trace:
+        venv.unwrapped.set_trace(0)
+    obs, _ = venv.reset(seed=seeds)
+    recorded = []
+
+    def record(obs: np.ndarray, actions: Any, done: np.ndarray) -> None:
+        step = np.array(actions, dtype=np.float32).reshape(len(seeds), -1)
+        step[done] = np.nan
+        recorded.append(step)
+
+    result: dict[str, Any] = run_episodes(venv, obs, lambda o: policy.predict(o)[0], record if record_actions else None)
+    if trace:
+        result["trace"] = venv.unwrapped.take_trace()
+    if record_actions:
+        result["actions"] = np.stack(recorded, axis=1)
+        result["normalize_actions"] = bool(venv.unwrapped.normalize_actions)
+    venv.close()
+    return result
+
+
+def run_episodes(
+    venv: Any,
+    obs: np.ndarray,
+    act: Callable[[np.ndarray], Any],
+    on_step: Callable[[np.ndarray, Any, np.ndarray], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Step every row of the vector env `venv`, just reset to the observations `obs`, until each
+    has ended one episode; ``act(obs)`` gives the actions, and ``on_step(obs, actions, done)``
+    sees each step before it is taken (`done`: the rows already ended, whose actions count for
+    nothing). Returns ``{"return": ...}`` and the env's episode infos, one value per row."""
+    rows = len(obs)
+    returns = np.zeros(rows)
+    done = np.zeros(rows, dtype=bool)
+    result: dict[str, np.ndarray] = {}
+    while not done.all():
+        actions = act(obs)
+        if on_step is not None:
+            on_step(obs, actions, done)
+        obs, rewards, terminated, truncated, info = venv.step(actions)
+        returns += np.where(done, 0.0, rewards)
+        ended = (terminated | truncated) & ~done
+        for key, values in info.items():
+            if not key.startswith("_"):
+                column = result.setdefault(key, np.full(rows, np.nan))
+                column[ended] = values[ended]
+        done |= ended
+    result["return"] = returns
+    return result
+
+
+def bootstrap_interval(per_condition: list[np.ndarray], rng: np.random.Generator, resamples: int = 2000) -> tuple[float, float]:
+    """95 % interval of the mean over all episodes, resampling seeds within each condition."""
+    n_total = sum(len(r) for r in per_condition)
+    totals = np.zeros(resamples)
+    for r in per_condition:
+        totals += r[rng.integers(0, len(r), size=(resamples, len(r)))].sum(axis=1)
+    means = totals / n_total
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def default_trace_condition(suite: Suite) -> str | None:
+    """The bump condition whose first episode the plots show: 60 km/h (the thesis' figures) if
+    the suite runs it, else its first bump; None without bumps."""
+    bumps = [c.name for c in suite.conditions() if c.kind == "bump"]
+    return "bump 60 km/h" if "bump 60 km/h" in bumps else (bumps[0] if bumps else None)
+
+
+def run_suite(
+    policies: dict[str, Any], suite: Suite, progress: Callable[[str], None] | None = None, trace_condition: str | None = None
+) -> dict[str, Any]:
+    """Evaluate every policy over every condition of the suite. The first episode of
+    `trace_condition` (default: :func:`default_trace_condition`) is recorded for the plots."""
+    conditions = suite.conditions()
+    if trace_condition is None:
+        trace_condition = default_trace_condition(suite)
+    episodes: list[dict[str, Any]] = []
+    traces: dict[str, dict[str, np.ndarray]] = {}
+    actions: dict[str, dict[str, dict[str, Any]]] = {}
+    try:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(policies) * len(conditions), desc="benchmark", unit="run", disable=progress is None)
+    except ImportError:  # tqdm is in the benchmark and train extras
+        bar = None
+    for name, policy in policies.items():
+        for condition in conditions:
+            want_trace = condition.name == trace_condition
+            r = evaluate(policy, suite.env_id, condition.env_kwargs, condition.seeds, trace=want_trace, record_actions=True)
+            if want_trace:
+                traces[name] = r.pop("trace")
+            actions.setdefault(name, {})[condition.name] = {
+                "actions": r.pop("actions"),
+                "normalize_actions": r.pop("normalize_actions"),
+            }
+            for k, seed in enumerate(condition.seeds):
+                row = {
+                    "policy": name,
+                    "condition": condition.name,
+                    "kind": condition.kind,
+                    "seed": seed,
+                    "return": float(r["return"][k]),
+                }
+                row.update({key: float(values[k]) for key, values in r.items() if key != "return"})
+                episodes.append(row)
+            if bar is not None:
+                bar.update(1)
+            elif progress is not None:
+                progress(f"{name}: {condition.name}")
+    if bar is not None:
+        bar.close()
+    trace_speed = next((c.env_kwargs["speed_kmh"] for c in conditions if c.name == trace_condition), None)
+    return {
+        "suite": suite,
+        "episodes": episodes,
+        "traces": traces,
+        "policies": list(policies),
+        "trace_condition": trace_condition,
+        "trace_speed_kmh": trace_speed,
+        "actions": actions,
+    }
