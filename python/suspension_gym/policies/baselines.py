@@ -211,6 +211,24 @@ def thesis_gains(name: str, env: Any) -> dict[str, float]:
     return out
 
 
+#: Significant digits a designed gain keeps (:func:`portable`): the LQR's, and the LQG filter's.
+#: Measured on one machine over the OpenBLAS kernels it can run (OPENBLAS_CORETYPE: Haswell, Zen,
+#: Sandybridge, Nehalem, Prescott, Core2, Bulldozer...): the LQR gains agree to 9 digits; the
+#: filter's discrete Riccati equation is ill-conditioned, its gains differ by up to 1e-9 relative,
+#: and agree to 6 digits on every AVX kernel (the full car's thesis design not on the SSE-only ones).
+DESIGN_DIGITS, FILTER_DIGITS = 9, 6
+
+
+def portable(matrix: np.ndarray, digits: int = DESIGN_DIGITS) -> np.ndarray:
+    """`matrix` rounded to `digits` significant digits. The Riccati solvers run on the BLAS of
+    the machine (OpenBLAS picks its kernels by CPU), whose results differ in the last bits from one
+    CPU to another; rounded, a design is the same number everywhere (but for a value within that
+    difference of a rounding boundary), and so are the episodes and recorded reports made with it.
+    A design computed in env-core with a fixed order of operations would need no rounding."""
+    flat = [float(f"{v:.{digits}g}") for v in np.asarray(matrix, dtype=np.float64).ravel()]
+    return np.asarray(flat, dtype=np.float64).reshape(np.shape(matrix))
+
+
 def lqr_gain(
     model: str = "half",
     params: dict[str, float] | None = None,
@@ -221,7 +239,8 @@ def lqr_gain(
     """The clipped LQR's gain K (n_dampers x state length) for a vehicle.
 
     The linear model and its cost outputs come from the Rust core; the Riccati equation is
-    solved with scipy (design-time maths). ``weights`` are reward weights (default: the
+    solved with scipy (design-time maths), the gain rounded (:func:`portable`). ``weights`` are
+    reward weights (default: the
     environment's defaults); per-wheel outputs share their term's weight.
     """
     from scipy.linalg import solve_continuous_are
@@ -245,7 +264,7 @@ def lqr_gain(
     big_r = d.T @ qy @ d + force_weight * np.eye(b.shape[1])
     cross = c.T @ qy @ d
     p = solve_continuous_are(a, b, big_q, big_r, s=cross)
-    return np.linalg.solve(big_r, b.T @ p + cross.T)
+    return portable(np.linalg.solve(big_r, b.T @ p + cross.T))
 
 
 def road_velocity_intensity(gd_n0: float, speed_kmh: float) -> float:
@@ -327,7 +346,8 @@ def lqg_filter_gain(
     dynamics (I - L C) Phi(c) then stay stable for every damping in [c_min, c_max]; see
     tests/test_lqg.py). The model is discretised over ``control_dt`` exactly (Van Loan's matrix
     exponential for the process-noise covariance) and the discrete algebraic Riccati equation
-    solved with scipy for the a-priori covariance P; L = P C^T (C P C^T + R)^-1.
+    solved with scipy for the a-priori covariance P; L = P C^T (C P C^T + R)^-1, rounded
+    (:func:`portable`).
     """
     from scipy.linalg import expm, solve_discrete_are
 
@@ -357,7 +377,7 @@ def lqg_filter_gain(
     s = h @ p @ h.T + r
     gain = np.zeros((n, len(names)))
     gain[:, used] = np.linalg.solve(s, h @ p).T
-    return gain
+    return portable(gain, FILTER_DIGITS)
 
 
 def lqg_design(
