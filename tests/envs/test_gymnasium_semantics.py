@@ -381,3 +381,23 @@ def test_road_around_the_car_is_the_seeds_road():
     heights, travelled = venv.unwrapped.road_around(1, offsets)
     assert travelled == 0.0
     np.testing.assert_allclose(heights, np.interp(wheelbase + offsets, np.arange(len(profile)) * 0.05, profile), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "kwargs, steps",
+    [({}, 1000), ({"max_episode_steps": 50}, 50), ({"episode_duration": 2.0}, 200)],
+    ids=["default", "make", "duration"],
+)
+def test_the_spec_states_the_episode_length_the_env_truncates_at(kwargs, steps):
+    """A client that reads the horizon off ``env.spec.max_episode_steps`` gets the episode's length."""
+    env = gym.make(HALF_CAR_ID, **kwargs)
+    assert env.spec.max_episode_steps == env.unwrapped.spec.max_episode_steps == steps
+    env.reset(seed=0)
+    for step in range(1, steps + 1):
+        *_, terminated, truncated, info = env.step(env.action_space.high)
+        assert truncated == (step == steps) and not terminated
+    assert info["episode_length"] == steps
+    venv = gym.make_vec(HALF_CAR_ID, num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+    assert venv.spec.max_episode_steps == venv.unwrapped.episode_steps == steps
+    # Made again from its spec, the env is the same.
+    assert gym.make(env.spec).unwrapped.episode_steps == steps

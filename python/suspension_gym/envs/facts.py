@@ -6,11 +6,13 @@ with what the engine does.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 
 from .. import _core
 
@@ -58,6 +60,7 @@ class EngineAttributes:
 
     #: What the environment is, fixed at construction.
     facts: _core.EnvFacts
+    _spec: EnvSpec | None = None
 
     @property
     def params(self) -> dict[str, float]:
@@ -69,6 +72,18 @@ class EngineAttributes:
     def reward_weights(self) -> dict[str, float]:
         """The reward weights in use."""
         return dict(self.facts.reward_weights)
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The gymnasium spec the env was made from, its ``max_episode_steps`` the episode's length."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, spec: EnvSpec | None) -> None:
+        """Set by ``gym.make`` and ``gym.make_vec`` once the env is built; kept with
+        ``max_episode_steps`` the episode's length (``make`` leaves it out), so that a client
+        reading the horizon off the spec has it."""
+        self._spec = None if spec is None else dataclasses.replace(spec, max_episode_steps=self.episode_steps)
 
     @property
     def episode_steps(self) -> int:

@@ -25,8 +25,9 @@ def _time_limit_of_gymnasium_make() -> int | None:
     ``gym.make`` keeps ``max_episode_steps`` to itself and wraps the environment in a
     ``TimeLimit``; the environment must know its last step to report the episode's metrics there
     and to end episodes as the native vector env does, so it reads the value off the calling
-    frame of ``make``. Constructed any other way, the environment takes ``max_episode_steps`` as
-    a keyword argument.
+    frame of ``make``: ``make`` takes ``max_episode_steps`` out of the keywords before it calls the
+    constructor and sets the env's spec without it, so the env has no other way to know it.
+    Constructed any other way, the environment takes ``max_episode_steps`` as a keyword argument.
     """
     make_code = gym.envs.registration.make.__code__
     frame = sys._getframe(1)
