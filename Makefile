@@ -9,6 +9,10 @@ RLLIB_VENV ?= .venv-rllib
 TOOLS ?= .venv-tools
 # pytest-xdist workers of the main suite (this machine has 2 cores).
 JOBS ?= 2
+# The cargo profile of the builds: release (what the benchmark measures), ci for make test
+# (Cargo.toml: the same numbers, half the compile time).
+CARGO_PROFILE ?= release
+test: CARGO_PROFILE = ci
 
 BIN := $(VENV)/bin
 UV := $(TOOLS)/bin/uv
@@ -17,7 +21,7 @@ WHEEL_DIR := target/wheel
 UV_INSTALL = $(UV) pip install --quiet --python
 
 .DEFAULT_GOAL := help
-.PHONY: help benchmark test install install-dev install-rllib wheel rust-test lint py-test py-test-rllib lock clean
+.PHONY: help benchmark test install install-dev install-rllib wheel rust-test lint docs py-test py-test-rllib readme-table lock clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  make %-14s %s\n", $$1, $$2}'
@@ -25,7 +29,7 @@ help: ## list the targets
 benchmark: install ## set up and run the benchmark (the classical laws, the shipped agents, the bounds) into results/
 	$(BIN)/python -m suspension_gym.benchmark --out results
 
-test: rust-test lint py-test py-test-rllib ## set up and run every test: cargo test, the lint, pytest in both venvs
+test: rust-test lint docs py-test py-test-rllib ## set up and run every test: cargo test, the lint, the docs build, pytest in both venvs
 
 $(UV): requirements/tools.txt
 	$(PYTHON) -m venv $(TOOLS)
@@ -34,7 +38,7 @@ $(UV): requirements/tools.txt
 
 wheel: $(UV) ## build the extension's wheel once (target/wheel), installed in every venv
 	rm -rf $(WHEEL_DIR)
-	$(MATURIN) build --release --quiet --out $(WHEEL_DIR) --interpreter $(PYTHON)
+	$(MATURIN) build --profile $(CARGO_PROFILE) --quiet --out $(WHEEL_DIR) --interpreter $(PYTHON)
 
 $(BIN)/python: | $(UV)
 	$(UV) venv --quiet --seed --python $(PYTHON) $(VENV)
@@ -57,26 +61,32 @@ install-rllib: wheel $(RLLIB_VENV)/bin/python ## .venv-rllib with the rllib extr
 	$(UV_INSTALL) $(RLLIB_VENV)/bin/python --no-deps --reinstall $(WHEEL_DIR)/*.whl
 
 rust-test: ## cargo test of env-core
-	cargo test --release -p env-core
+	cargo test --profile $(CARGO_PROFILE) -p env-core
 
 # rustfmt and clippy (warnings are errors) over both crates; ruff (pyproject.toml's [tool.ruff])
 # and its formatter; mypy over the package ([tool.mypy]) and stubtest of the hand-kept stub
 # _core.pyi against the module; import-linter's layer contracts ([tool.importlinter]).
 lint: install-dev ## rustfmt, clippy, ruff, mypy, stubtest, import-linter
 	cargo fmt --all -- --check
-	cargo clippy --release --all-targets -p env-core -p suspension-gym-python -- -D warnings
-	$(BIN)/python -m ruff check python tests examples
-	$(BIN)/python -m ruff format --check python tests examples
+	cargo clippy --profile $(CARGO_PROFILE) --all-targets -p env-core -p suspension-gym-python -- -D warnings
+	$(BIN)/python -m ruff check python tests examples benches docs/conf.py
+	$(BIN)/python -m ruff format --check python tests examples benches docs/conf.py
 	$(BIN)/python -m mypy
 	$(BIN)/python -m mypy.stubtest suspension_gym._core --mypy-config-file pyproject.toml
 	$(BIN)/lint-imports
 
+docs: install-dev ## build the documentation site into docs/_build/html (warnings are errors)
+	$(BIN)/python -m sphinx -W --keep-going -q -b html docs docs/_build/html
+
 py-test: install-dev ## pytest in .venv on JOBS (2) workers: all but the tests marked rllib
-	$(BIN)/python -m pytest -q -n $(JOBS) -m "not rllib"
+	SUSPENSION_GYM_CARGO_PROFILE=$(CARGO_PROFILE) $(BIN)/python -m pytest -q -n $(JOBS) -m "not rllib"
 
 py-test-rllib: install-rllib ## pytest in .venv-rllib: the tests marked rllib or gymnasium_compat
 	$(RLLIB_VENV)/bin/python -c "import gymnasium, ray; print('rllib venv: gymnasium', gymnasium.__version__, 'ray', ray.__version__)"
 	$(RLLIB_VENV)/bin/python -m pytest -q -m "rllib or gymnasium_compat"
+
+readme-table: install-dev ## write the README's results table from the recorded baselines/results/summary.csv
+	$(BIN)/python -c "from suspension_gym.benchmark.report import write_readme_table as w; w('README.md', 'baselines/results/summary.csv')"
 
 LOCK = $(UV) pip compile --quiet --upgrade pyproject.toml --python-version 3.11
 lock: $(UV) ## refresh requirements/{dev,benchmark,rllib}.txt from pyproject.toml (newest releases)

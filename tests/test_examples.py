@@ -1,6 +1,6 @@
 """Every client example in examples/ runs as a user runs it (its own interpreter, from a directory
 that is not the repository) at a tiny budget, and what it reports holds together. The RLlib
-example has its own test (tests/test_rllib.py)."""
+example has its own test (tests/integrations/test_rllib.py)."""
 
 from __future__ import annotations
 
@@ -23,10 +23,10 @@ def run_example(name: str, args: list[str], cwd: pathlib.Path) -> dict:
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
-def test_every_example_is_linked_from_the_readme():
-    readme = (EXAMPLES.parent / "README.md").read_text()
+def test_every_example_is_named_in_the_docs_training_page():
+    page = (EXAMPLES.parent / "docs" / "training.md").read_text()
     for script in sorted(EXAMPLES.glob("*.py")):
-        assert f"examples/{script.name}" in readme, script.name
+        assert f"examples/{script.name}" in page, script.name
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])

@@ -1,5 +1,7 @@
-"""The README is executable: every Python block runs as written in a fresh interpreter, from a
-directory that is not the repository, and its figures are the recorded results."""
+"""The README and the docs are executable: every Python block of either runs as written in a fresh
+interpreter, from a directory that is not the repository; the README's results table is the one
+generated from the recorded summary, and the figures the docs' results page states are the
+recorded ones."""
 
 from __future__ import annotations
 
@@ -13,16 +15,34 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
-BLOCKS = re.findall(r"```python\n(.*?)```", README, flags=re.S)
+#: The docs' own pages (not those the build generates into envs/ and reports/).
+DOCS = {p.name: p.read_text() for p in sorted((ROOT / "docs").glob("*.md"))}
+GLANCE = DOCS["results.md"]
+BLOCKS = [
+    (f"{name}:{i}", block)
+    for name, text in {"README.md": README, **DOCS}.items()
+    for i, block in enumerate(re.findall(r"```python\n(.*?)```", text, flags=re.S))
+]
 
 
-def test_the_readme_has_its_python_blocks():
-    assert len(BLOCKS) >= 6
+def test_the_readme_is_short_and_the_docs_have_their_python_blocks():
+    assert len(README.splitlines()) <= 150
+    assert sum(name.startswith("README") for name, _ in BLOCKS) >= 1 and len(BLOCKS) >= 7
 
 
-@pytest.mark.parametrize("index", range(len(BLOCKS)), ids=[f"block{i}" for i in range(len(BLOCKS))])
+def test_the_readme_results_table_is_generated_from_the_recorded_summary():
+    from suspension_gym.benchmark import report
+
+    start, end = report.README_TABLE_MARKS
+    table = README.split(start)[1].split(end)[0].strip()
+    expected = report.readme_table(ROOT / "baselines" / "results" / "summary.csv")
+    assert table == expected, f"regenerate it: make readme-table\n{expected}"
+    assert table.count("\n") >= 20 and "`agent:cmaes_residual_lqr_half_car`" in table
+
+
+@pytest.mark.parametrize("index", range(len(BLOCKS)), ids=[name for name, _ in BLOCKS])
 def test_every_python_block_runs_as_written(index, tmp_path):
-    block = BLOCKS[index]
+    block = BLOCKS[index][1]
     if "torchrl" in block:
         pytest.importorskip("torchrl")
     if "stable_baselines3" in block:
@@ -37,7 +57,7 @@ def recorded_rewards() -> dict[str, float]:
 
 
 def test_the_gap_closed_at_a_glance_is_the_recorded_one():
-    glance = " ".join(README.split("## Results at a glance")[1].split("\n## ")[0].split())
+    glance = " ".join(GLANCE.split())
     with open(ROOT / "baselines" / "results" / "summary.csv") as f:
         gap = {row["policy"]: float(row["gap_closed"]) for row in csv.DictReader(f)}
     claims = {
@@ -56,7 +76,7 @@ def test_the_gap_closed_at_a_glance_is_the_recorded_one():
 
 
 def test_the_results_at_a_glance_are_the_recorded_ones():
-    glance = README.split("## Results at a glance")[1].split("\n## ")[0]
+    glance = GLANCE
     recorded = recorded_rewards()
     claims = {
         "agent:ppo_half_car": re.search(r"shipped PPO agent \*\*(-?\d+\.\d)\*\*", glance),
@@ -80,12 +100,12 @@ def test_the_results_at_a_glance_are_the_recorded_ones():
     assert f"best thesis law\n`{best}`" in glance or f"best thesis law `{best}`" in glance
     # And the laws said to beat passive on the suite's reward are those that do.
     beat = sorted(name for name in baselines.NAMES if recorded[name] > recorded["passive"])
-    sentence = re.search(r"On the suite's reward only (.*?) beat passive", README, flags=re.S).group(1)
+    sentence = re.search(r"On the suite's reward only (.*?) beat passive", DOCS["baselines.md"], flags=re.S).group(1)
     assert sorted(re.findall(r"`(\w+)`", sentence)) == beat
 
 
 def test_the_robustness_at_a_glance_is_the_recorded_one():
-    glance = " ".join(README.split("## Results at a glance")[1].split("\n## ")[0].split())
+    glance = " ".join(GLANCE.split())
     with open(ROOT / "baselines" / "results" / "robustness.csv") as f:
         rows = {(r["policy"], r["variant"]): r for r in csv.DictReader(f)}
 

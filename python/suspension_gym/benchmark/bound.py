@@ -1,34 +1,5 @@
 """The clairvoyant optimum of an episode: the benchmark's upper reference.
-
-For an environment configuration and a seed the road is known in advance (a seed names the
-road). :func:`clairvoyant_bound` finds the damping sequence ``c[k]`` per control step and damper,
-within the action bounds, that maximises the episode's return under exactly the environment's
-dynamics and reward: the control step, the RK4 substeps, the damper lag, tyre lift-off, the bump
-stops, the Wk filter and every reward term. The return and its exact gradient come from the
-Rust core (``_core.ClairvoyantEpisode``: the engine's step repeated in f64 and its discrete
-adjoint, env-core ``env/adjoint.rs``); the optimiser is SciPy's L-BFGS-B with the box bounds.
-
-What the result is. The best upper estimate found of what any policy can score on that episode,
-even one that knows the road: the problem is non-convex (the damper force is the product of the
-command and the stroke velocity, tyre lift-off and the bump stops are kinks), so it is a local
-optimum, not a proof of an upper bound. It is never worse than any of its starts: multi-start
-from the recorded action sequence of every classical law and of any policy passed in, the best
-of the starts and of the optimised results is returned. Replaying the returned actions open-loop
-(``env.reset(seed=s)`` then ``env.step(actions[k])``) gives the reported return.
-
-Multi-start: every start's return is evaluated (one forward pass each, about a millisecond for a
-10 s half-car episode); L-BFGS-B runs from the :data:`N_OPTIMISED_STARTS` - 1 best starts and
-from the passive car (a constant damping; or from the next best start when passive is among the
-best), each for at most ``maxiter`` iterations (:data:`LBFGSB_OPTIONS`), and the best of the
-results and of the best start, each as float32 actions, is returned. The schedule is fixed,
-never decided by the clock, so a result depends on its inputs only.
-
-Caching (:func:`bound_episode`): one ``.npz`` per (configuration, seed, starts) under a cache
-directory, keyed by a hash of the environment id and keywords, the seed, :data:`BOUND_CACHE_VERSION`,
-the package version, the optimiser's settings and every start's action sequence and return (so a
-change of the engine's behaviour, which changes the starts' returns, is a cache miss by itself).
-A cached entry is checked by replaying its actions through the core before it is used.
-"""
+Reference: docs/benchmark.md, "The clairvoyant bound"."""
 
 from __future__ import annotations
 
@@ -48,7 +19,7 @@ import numpy as np
 
 from .. import __version__, _core
 from ..policies import baselines
-from .evaluate import evaluate
+from .evaluation import evaluate
 
 #: Bump when the optimiser or what a bound means changes (the engine's own changes show in the
 #: starts' returns, which are part of the key).

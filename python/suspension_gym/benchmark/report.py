@@ -15,7 +15,7 @@ from . import bound, robustness, thesis
 from . import plots as plotting
 from .bounds import bound_timing, frontier_rows, gap_closed
 from .clip import CLIP_SECONDS, bump_clip
-from .evaluate import bootstrap_interval
+from .evaluation import bootstrap_interval
 from .suite import COMFORT_TERMS, METRICS, Suite
 
 
@@ -369,7 +369,7 @@ def write_outputs(
 
 #: The marks around the README's results table (:func:`readme_table`).
 README_TABLE_MARKS = (
-    "<!-- results table: python -m suspension_gym.benchmark.report README.md -->",
+    "<!-- results table: make readme-table -->",
     "<!-- end of results table -->",
 )
 

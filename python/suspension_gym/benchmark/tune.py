@@ -1,32 +1,5 @@
 """Tune the classical laws' gains for the environment's own reward: ``python -m suspension_gym.tune``.
-
-Each law's gains (:func:`suspension_gym.baselines.law_gains`: skyhook and groundhook gains, the
-on-state coefficient per damper, the hybrid weights, mixed SH-ADD's alpha, the LQR design
-weights, the LQG's process-noise scale) are tuned to maximise the mean episode return (the
-env's reward, its weights those of the preset tuned for) over training roads disjoint from the
-benchmark suite's, and then validated on other roads beside the thesis' gains. The result is
-written to the package data's ``tuned_gains.json``, which ``baselines.make(name, env, gains="tuned")``
-reads; the file records the recipe (command, seeds, conditions, optimiser, budget), the
-versions, and per law the gains and the validation returns of thesis and tuned gains.
-
-**Search.** ISO 8608 classes A-D, each over speeds drawn uniformly from 40-100 km/h per episode
-(``speed_kmh_range``), ``--search-seeds`` episodes of 10 s per class with seeds
-``SEARCH_SEED_BASE + 1000 * class_index + k`` (30,000,000 up: disjoint from the suite's,
-which start at 20,000,000, and from agent training's, below 10,000,000). The objective (mean
-return over those episodes, evaluated by :func:`suspension_gym.benchmark.evaluate` on the
-native vector env, one thread) is deterministic. The optimiser is scipy's bounded Powell
-method from the thesis' gains, over the gains mapped to [0, 1] (linearly, or logarithmically
-for gains spanning decades), with ``--budget`` objective evaluations per gain; the best point
-evaluated is kept (so on the search roads the tuned gains never do worse than the thesis').
-
-**Validation.** The suite's grid (classes A-D x 40, 60, 80, 100 km/h), ``--validation-seeds``
-episodes per condition with seeds ``VALIDATION_SEED_BASE + 1000 * condition_index + k``
-(31,000,000 up), thesis and tuned gains on the same roads; the mean return of each with a 95 %
-bootstrap interval, and of their paired difference.
-
-The clipped LQG is designed per condition for the condition's road (class and speed, or the
-middle of the speed range in the search), as the benchmark's environments make it.
-"""
+Reference: docs/baselines.md, "How the gains are tuned"."""
 
 from __future__ import annotations
 
@@ -49,7 +22,7 @@ import numpy as np
 
 from .. import ENV_IDS, __version__, _core, data
 from ..policies import baselines
-from .evaluate import evaluate
+from .evaluation import evaluate
 
 #: The shipped tuned-gains file, relative to the source checkout: what the tuner writes by default.
 CHECKOUT_GAINS_FILE = data.CHECKOUT_DIR / "tuned_gains.json"
@@ -345,7 +318,13 @@ def versions() -> dict[str, str]:
         "python": platform.python_version(),
         "platform": platform.platform(),
     }
-    root = data.root().parents[2]  # the checkout, when the package runs from one
+    # The checkout: the one the package runs from (an editable install), else the one the tuner
+    # runs in (where it writes the shipped file by default); none for an installed wheel elsewhere.
+    root = data.root().parents[2]
+    if (root / data.CHECKOUT_DIR).resolve() != data.root().resolve():
+        root = pathlib.Path.cwd()
+        if not (root / CHECKOUT_GAINS_FILE).exists():
+            return out
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10, check=False)
         dirty = subprocess.run(

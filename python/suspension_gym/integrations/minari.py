@@ -1,36 +1,6 @@
 """Rollout datasets: episodes of any policy, generated on the native vector env, written as a
 `Minari <https://minari.farama.org>`_ dataset (the Farama standard for offline RL).
-
->>> from suspension_gym import datasets
->>> dataset = datasets.collect("skyhook_on_off", "suspension/skyhook-v0", num_episodes=64, num_envs=32)
->>> dataset = minari.load_dataset("suspension/skyhook-v0")        # reads it back
->>> env = dataset.recover_environment()                          # the same id and keywords
->>> seeds = datasets.episode_seeds(dataset)                       # one per episode
->>> obs, _ = env.reset(seed=int(seeds[0]))                        # == dataset[0].observations[0]
-
-Every episode is reset with its own seed, recorded in the episode's metadata (``seed``), so it
-replays bit for bit in ``dataset.recover_environment()`` (``gym.make(env_id, **env_kwargs)``):
-reset with the seed, step with the recorded actions, and the observations, rewards and flags are
-the recorded ones. (Sub-environment i of the native vector env reset with seed s is the single
-env reset with s; the collector runs the vector env with autoreset disabled and resets each
-finished sub-environment itself, with the next seed, so that no episode starts from an
-unrecorded autoreset.) Episode k of the collection order has seed ``seed + k``.
-
-Stored per episode, as Minari lays them out: ``observations`` (T + 1, float32, the first is the
-reset's), ``actions`` (T, float32, as the policy gave them; the env saturates out-of-range ones),
-``rewards`` (T, float64), ``terminations`` and ``truncations`` (T, bool). The per-episode metrics
-the env reports at an episode's last step (``episode_return``, ``iso_weighted_heave_rms``, ...,
-the env's ``info_names``) go into the episode metadata as ``metrics``, one float64 vector in the
-order of the dataset metadata's ``episode_metrics["names"]`` (one HDF5 attribute per episode:
-one per metric would cost more than the simulation), beside Minari's own ``seed``,
-``total_steps`` and ``rewards_sum`` / ``_mean`` / ``_std`` / ``_max`` / ``_min``;
-:func:`episode_metrics` reads them back by name, counts as int64.
-
-Minari's own ``DataCollector`` wraps one single env (it does not handle vector envs, Minari
-issue #174); this module writes through ``minari.create_dataset_from_buffers`` and the
-dataset's storage instead. ``python -m suspension_gym.datasets --bench`` measures both.
-Requires the ``datasets`` extra (``pip install "suspension-gym[datasets]"``: minari with HDF5).
-"""
+Reference: docs/datasets.md, "Reference"."""
 
 from __future__ import annotations
 

@@ -1,22 +1,5 @@
 """A Stable-Baselines3 ``VecEnv`` over the native vector environment.
-
->>> venv = gym.make_vec("suspension_gym/SemiActiveHalfCar-v0", num_envs=64,
-...                     vectorization_mode="vector_entry_point", normalize_actions=True)
->>> model = PPO("MlpPolicy", SB3VecEnv(venv))
-
-SB3 expects done sub-environments to be reset within the step that ends them, with the last
-observation in ``info["terminal_observation"]`` and ``info["TimeLimit.truncated"]`` set. With a
-NEXT_STEP engine the adapter resets the done sub-environments right after the step (through
-``reset_mask``), which continues their generators exactly as the engine's own autoreset would.
-
-The vector env may be wrapped in gymnasium's observation, action and reward transforms
-(subclasses of ``VectorObservationWrapper``, ``VectorActionWrapper``, ``VectorRewardWrapper``,
-such as ``TransformObservation``, ``NormalizeObservation``, ``TransformReward``, ``ClipAction``):
-the adapter steps and resets through them, so they apply. Other wrappers (episode statistics,
-anything that tracks episodes across the adapter's partial resets) are refused with an error;
-SB3's own ``VecMonitor`` and ``VecNormalize`` go on top of the adapter instead.
-Requires the ``train`` extra (stable-baselines3).
-"""
+Reference: docs/training.md, "The SB3 adapter"."""
 
 from __future__ import annotations
 

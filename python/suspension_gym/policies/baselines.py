@@ -1,36 +1,5 @@
 """Classical semi-active control laws as policies with the Stable-Baselines3 signature.
-
->>> env = gym.make("suspension_gym/SemiActiveHalfCar-v0")
->>> pi = baselines.make("skyhook_on_off", env)
->>> obs, _ = env.reset(seed=0)
->>> action, _ = pi.predict(obs)
-
-A policy reads the vehicle parameters and the observation layout off the environment (single or
-vector), so it never needs hand-fed constants, and it returns actions in the environment's own
-action space (N*s/m, or [-1, 1] with ``normalize_actions=True``). Every call is one call into
-the same Rust control-law functions that :func:`suspension_gym.simulate` evaluates, over the
-whole batch of observations.
-
-The laws: the thesis' chapter 4 (passive; on-off and continuous skyhook, groundhook and balance;
-the hybrids of eqs 4.57-4.60 with the weights of Table 6.1) and, beyond the thesis, ADD
-(Savaresi et al. 2005), mixed SH-ADD (Savaresi & Spelta 2007), a clipped LQR designed on the
-linear active suspension of the same vehicle (it needs ``observation_mode="full"``) and the
-clipped LQG, the same LQR on a Kalman filter's estimate from the sensors alone (see
-:func:`lqg_filter_gain`).
-
-**Gains.** ``make(name, env)`` uses the thesis' gains (``gains="thesis"``, the default): the
-vehicle's c_sky / c_gnd, the on-state c_max, the weights of Table 6.1, the LQR designed on the
-reward's own weights. ``make(name, env, gains="tuned")`` uses the gains tuned for the env's
-model and reward weights by ``python -m suspension_gym.tune`` and shipped in
-the package data's ``tuned_gains.json`` (:func:`tuned_gains` lists them with their provenance). Either
-way, keyword overrides apply on top. The law gains (:func:`law_gains` lists a law's) are
-parameters of the law, never of the environment: per damper ``c_sky`` and ``c_gnd`` (the skyhook
-and groundhook gains; ``c_sky`` is also the passive damping), ``c_on`` (the on-state
-coefficient: what an on-off law commands when on, the ceiling of a continuous law; within the
-damper's [c_min, c_max], whose bounds are the hardware's and stay), the law's registry
-parameters (hybrid weights, mixed SH-ADD's alpha), and for the designed laws the LQR weights
-(``force_weight``, ``weight_heave`` ...) and the LQG's ``process_noise_scale``.
-"""
+Reference: docs/baselines.md, "Reference"."""
 
 from __future__ import annotations
 
@@ -344,7 +313,7 @@ def lqg_filter_gain(
     tell the filter nothing new, and a fixed gain that weighed them as independent would be
     tuned to one damping's combination and destabilise the estimate at others (the error
     dynamics (I - L C) Phi(c) then stay stable for every damping in [c_min, c_max]; see
-    tests/test_lqg.py). The model is discretised over ``control_dt`` exactly (Van Loan's matrix
+    tests/policies/test_lqg.py). The model is discretised over ``control_dt`` exactly (Van Loan's matrix
     exponential for the process-noise covariance) and the discrete algebraic Riccati equation
     solved with scipy for the a-priori covariance P; L = P C^T (C P C^T + R)^-1, rounded
     (:func:`portable`).

@@ -1,22 +1,7 @@
 """The ``policy.npz`` format: a trained agent's deterministic policy as plain numpy arrays, so that
 evaluating it needs no torch. This module is its one owner: :func:`write` (used by
 :mod:`suspension_gym.train`) and :func:`read` (used by :func:`suspension_gym.benchmark.load_agent`).
-
-The arrays:
-
-- ``w0``, ``b0``, ..., ``w{n-1}``, ``b{n-1}``: the actor MLP's linear layers (``layers`` = n),
-  ``x -> x @ w.T + b``, with the activation ``activation`` ("Tanh", "ReLU" or "Identity")
-  between them;
-- ``squash``: whether the last layer's output goes through tanh and is rescaled from [-1, 1] to
-  [``action_low``, ``action_high``] (SAC, TD3); otherwise it is clipped to them (PPO, A2C);
-- ``obs_mean``, ``obs_var``, ``clip_obs``, ``epsilon``: the observation normalisation
-  ``clip((obs - mean) / sqrt(var + epsilon), -clip_obs, clip_obs)`` (identity: zeros, ones,
-  inf, 0);
-- ``algorithm``: the algorithm that trained it (informative);
-- ``residual`` (optional): for a residual agent, the law it corrects as the JSON of
-  :meth:`suspension_gym.residual.ResidualSpec.to_dict` (its outputs are then corrections, not
-  actions).
-"""
+Reference: docs/training.md, "The exported policy file"."""
 
 from __future__ import annotations
 

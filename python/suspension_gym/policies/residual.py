@@ -1,30 +1,5 @@
 """Residual control: the agent's action is a correction on top of a classical law's command.
-
->>> venv = gym.make_vec("suspension_gym/SemiActiveHalfCar-v0", num_envs=64,
-...                     vectorization_mode="vector_entry_point", normalize_actions=True,
-...                     observation_mode="full")
->>> venv = VectorResidualAction(venv, "clipped_lqr", gains="tuned", scale=0.5)
->>> model = PPO("MlpPolicy", SB3VecEnv(venv))
-
-The environment's actions must be normalised (``normalize_actions=True``: each damper's command
-in [-1, 1] over its [c_min, c_max]). For an action ``a`` in [-1, 1] per damper the wrappers step
-the environment with
-
-    command = clip(law(obs) + scale * a, -1, 1),
-
-where ``obs`` is the observation the agent acted on and ``law`` is the baseline policy
-:func:`suspension_gym.baselines.make` builds for the wrapped environment (so a zero correction
-is exactly the law, and an agent whose output starts near zero starts training at the law's
-return instead of below passive). ``scale`` (in (0, 2]) bounds how far the agent may move
-the command: 2 lets it reach every command from any law output.
-
-The law runs in Rust on the whole batch, as in the benchmark; a stateful law (the clipped LQG's
-filter) is told which rows start an episode, whatever the autoreset mode.
-:class:`ResidualAction` wraps a single environment, :class:`VectorResidualAction` the native
-vector env (and passes through :class:`suspension_gym.sb3.SB3VecEnv`), and
-:class:`ResidualPolicy` is the same composition as a policy with the baselines' ``predict``
-signature (what :meth:`suspension_gym.benchmark.AgentPolicy.bind` returns for a residual agent).
-"""
+Reference: docs/training.md, "Residual control in detail"."""
 
 from __future__ import annotations
 

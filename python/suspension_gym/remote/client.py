@@ -1,24 +1,6 @@
 """The client of the environment server (:mod:`suspension_gym.remote.server`): a gymnasium vector env
 whose sub-environments live in a server process, on this machine or another.
-
->>> venv = remote.make_vec("127.0.0.1:50051", "suspension_gym/SemiActiveHalfCar-v0", 1024)  # doctest: +SKIP
-
-:func:`make_vec` returns a :class:`RemoteVectorEnv`: the same spaces, autoreset semantics
-(``autoreset_mode``), observations, rewards, flags and episode infos as
-``gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point", **kwargs)``, bit for
-bit for the same seeds. One ``step`` is one request: the ``num_envs x dampers`` actions go in
-one tensor, the server steps the world in one Rust call and answers every sub-environment's
-results in one message. Finite actions outside the action space saturate, as the local env
-does (the client clips them to the space before sending, since the protocol rejects values
-outside the declared bounds); NaN/inf or wrongly shaped actions raise ``ValueError``.
-
-Errors the server answers become the exceptions the local env raises: ``ValueError`` for invalid
-values, :class:`suspension_gym.errors.UnexpectedKeywordError` for an unknown keyword;
-:class:`ServerError` for the rest (no such world, limits reached). A connection that fails or is
-refused (a wrong token) raises ``ConnectionError``.
-
-:func:`connect` gives the raw dm_env_rpc connection, for ``dm_env_adaptor`` or other clients.
-"""
+Reference: docs/server.md, "The client"."""
 
 from __future__ import annotations
 

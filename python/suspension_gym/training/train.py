@@ -1,28 +1,5 @@
 """Train an agent on the native vector environment: Stable-Baselines3 or CMA-ES.
-
-``python -m suspension_gym.train`` (or ``suspension-gym-train``):
-PPO by default (SAC and TD3 selectable) on :class:`suspension_gym.sb3.SB3VecEnv` with
-observation and reward normalisation (``VecNormalize``), a progress bar, periodic evaluation
-on held-out seeds, and TensorBoard logs when tensorboard is installed. ``--algo cmaes``
-searches the weights of a small network with CMA-ES instead (:mod:`suspension_gym.training.cmaes`; no
-torch; it writes only the ``policy.npz`` and the record). ``--residual-law NAME`` trains a
-correction of a baseline law's command (:mod:`suspension_gym.residual`), and ``--keep-best``
-keeps the policy of the best evaluation. It writes, side by side in ``--out``:
-
-- ``model.zip``: the SB3 model,
-- ``vecnormalize.pkl``: the observation normalisation statistics,
-- ``policy.npz``: the deterministic policy exported to plain arrays (evaluated by
-  :func:`suspension_gym.benchmark.load_agent` without torch),
-- ``training_record.json``: command line, arguments, versions, seed, wall time, steps,
-  gradient updates, evaluations, and warnings (e.g. a run that ended before its first
-  gradient update: SAC and TD3 collect ``--learning-starts`` steps first).
-
-``--out`` defaults to a new directory ``runs/<algo>_<model>_<timestamp>``; an ``--out`` that
-already holds a ``model.zip`` is refused unless ``--overwrite`` is given.
-
-Requires the ``train`` extra: ``pip install "suspension-gym[train]"`` (stable-baselines3, tqdm,
-rich).
-"""
+Reference: docs/training.md, "The training CLI"."""
 
 from __future__ import annotations
 
@@ -562,7 +539,7 @@ def _train_cmaes(
     out: pathlib.Path,
     parser: argparse.ArgumentParser,
 ) -> int:
-    """``--algo cmaes``: :func:`suspension_gym.cmaes.search`, then the policy.npz and the record."""
+    """``--algo cmaes``: :func:`suspension_gym.training.cmaes.search`, then the policy.npz and the record."""
     try:
         cma = cmaes.import_cma()
     except ImportError as error:
