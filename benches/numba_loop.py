@@ -14,8 +14,8 @@ an episode (the engine's NEXT_STEP autoreset spends a step on it).
 
 The equations are the engine's (``env-core/src/vehicle/dynamics.rs``, ``integrate.rs``,
 ``env/chunk.rs``), written with the same IEEE operations in the same order and the road table
-built with the engine's sampling arithmetic (``env/road_sampling.rs``), so that on the same road
-under the same damping its trajectory is the engine's bit for bit (``tests/test_numba_loop.py``).
+built with the engine's sampling arithmetic (``env/chunk/road_sampling.rs``), so that on the same road
+under the same damping its trajectory is the engine's bit for bit (``tests/throughput/test_numba_loop.py``).
 The defaults are reproduced: tyre lift-off (or the linear tyre), the ideal damper
 (``damper_tau=0``), no bump stops, the ISO 8608 road of the seed at a constant speed.
 
@@ -421,7 +421,7 @@ def road_table(
     at ``front_start + speed * t`` and each wheel ``behind[w]`` metres behind it.
 
     The positions and the linear interpolation are the engine's arithmetic
-    (``env/road_sampling.rs``: the step's first position located, then ``u0 + k * du``), so the
+    (``env/chunk/road_sampling.rs``: the step's first position located, then ``u0 + k * du``), so the
     table holds the heights the engine integrates over, bit for bit."""
     per_step = 2 * substeps + 1
     inv_dx = 1.0 / dx

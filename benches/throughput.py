@@ -216,7 +216,7 @@ def repository_root() -> pathlib.Path | None:
     """The repository checkout whose ``env-core`` the throughput harness is built from: the one
     this package is in (an editable install), else the current directory or one of its parents
     (an installed package run from a checkout), else None."""
-    here = pathlib.Path(__file__).resolve().parents[2]
+    here = pathlib.Path(__file__).resolve().parents[1]
     cwd = pathlib.Path.cwd().resolve()
     for root in (here, cwd, *cwd.parents):
         if (root / "env-core" / "Cargo.toml").exists():
@@ -226,15 +226,19 @@ def repository_root() -> pathlib.Path | None:
 
 def throughput_binary() -> pathlib.Path:
     """The engine's throughput harness (``env-core/src/bin/throughput.rs``), built with cargo
-    in the repository checkout (:func:`repository_root`; the harness is not part of the wheel)."""
+    in the repository checkout (:func:`repository_root`; the harness is not part of the wheel),
+    with the cargo profile ``SUSPENSION_GYM_CARGO_PROFILE`` (default ``release``, what measures;
+    ``make test`` builds with ``ci``)."""
     root = repository_root()
     if root is None:
         raise RuntimeError(
             "the Rust-engine-alone figures need the repository checkout (cargo builds the harness): "
             "run from the checkout or one of its directories"
         )
-    subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "env-core", "--bin", "throughput"], cwd=root, check=True)
-    return root / "target" / "release" / "throughput"
+    profile = os.environ.get("SUSPENSION_GYM_CARGO_PROFILE", "release")
+    build = ["cargo", "build", "--profile", profile, "--quiet", "-p", "env-core", "--bin", "throughput"]
+    subprocess.run(build, cwd=root, check=True)
+    return pathlib.Path(os.environ.get("CARGO_TARGET_DIR", root / "target")) / profile / "throughput"
 
 
 def rust_rate(binary: pathlib.Path, model: str, n: int, threads: int, seconds: float) -> float:
@@ -496,7 +500,7 @@ def report(results: dict) -> str:
         lines += [
             "",
             f"Numba loop ({results.get('numba_info', 'numba')}; `benches.numba_loop`): the same physics as the "
-            "engine, bit for bit on the same road and damping (`tests/test_numba_loop.py`), written as scalar RK4 per "
+            "engine, bit for bit on the same road and damping (`tests/throughput/test_numba_loop.py`), written as scalar RK4 per "
             f"sub-environment with `prange` over {NUMBA_THREADS} threads, the road read from a precomputed table; it does "
             "less per step than the engine (no Wk filter, no metrics, no info, no new road per episode).",
         ]

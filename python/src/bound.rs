@@ -1,4 +1,4 @@
-//! The clairvoyant episode behind `suspension_gym.bound`: one episode of an environment
+//! The clairvoyant episode behind `suspension_gym.benchmark.bound`: one episode of an environment
 //! configuration and a seed, its return as a function of the whole action sequence and the exact
 //! gradient of the return by the discrete adjoint of the engine's step (env-core's
 //! `env::adjoint`). The heavy calls release the GIL.

@@ -1,4 +1,4 @@
-"""The benchmark's robustness section (:mod:`suspension_gym.robustness`): each variant changes the
+"""The benchmark's robustness section (:mod:`suspension_gym.benchmark.robustness`): each variant changes the
 environment it says and nothing else, every policy runs the same episodes under each, a policy
 that cannot run a variant says why, and the CLI writes the section and its tables (and leaves them
 out with ``--no-robustness``), run as a user runs it: ``python -m suspension_gym.benchmark``

@@ -1,7 +1,7 @@
 """Golden records: 1,000 steps of observations and rewards for a fixed set of configurations,
 hashed, must stay bit for bit what they were recorded as. A refactor that changes any number
 fails here; a deliberate change of behaviour re-records them with
-``python tests/test_golden.py --record`` and says why in its commit."""
+``python tests/envs/test_golden.py --record`` and says why in its commit."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The environment server (suspension_gym.serve) and its client (suspension_gym.remote).
+"""The environment server (suspension_gym.remote.server) and its client (suspension_gym.remote).
 
 dm_env_rpc's own compliance suites, remote vs local bit for bit in every autoreset mode, the
 protocol's dm_env_adaptor as a client, errors as values (each followed by a check that the world
@@ -16,20 +16,23 @@ import sys
 import threading
 import time
 
-import dm_env
 import gymnasium as gym
 import numpy as np
 import pytest
-from dm_env_rpc.v1 import compliance, dm_env_adaptor, dm_env_rpc_pb2, error, spec_manager, tensor_utils
-from dm_env_rpc.v1.extensions import properties as dm_env_rpc_properties
-from google.rpc import code_pb2
 from gymnasium.vector import AutoresetMode
 
-import suspension_gym
-from suspension_gym import baselines, remote
-from suspension_gym.errors import UnexpectedKeywordError
-from suspension_gym.remote import cli, protocol, wire
-from suspension_gym.remote import server as remote_server
+pytest.importorskip("dm_env_rpc", reason="the server needs the serve extra")
+
+import dm_env  # noqa: E402
+from dm_env_rpc.v1 import compliance, dm_env_adaptor, dm_env_rpc_pb2, error, spec_manager, tensor_utils  # noqa: E402
+from dm_env_rpc.v1.extensions import properties as dm_env_rpc_properties  # noqa: E402
+from google.rpc import code_pb2  # noqa: E402
+
+import suspension_gym  # noqa: E402
+from suspension_gym import baselines, remote  # noqa: E402
+from suspension_gym.errors import UnexpectedKeywordError  # noqa: E402
+from suspension_gym.remote import cli, protocol, wire  # noqa: E402
+from suspension_gym.remote import server as remote_server  # noqa: E402
 
 HALF, QUARTER = suspension_gym.HALF_CAR_ID, suspension_gym.QUARTER_CAR_ID
 

@@ -7,7 +7,7 @@ are no protobuf message at all. No error may reach a well-behaved client, no wor
 at the end, and the server's memory must stay flat. The server runs in this process so that its
 worlds, connections and RSS can be read; the clients are this file run as a script.
 
-Run ``pytest -s tests/test_serve_load.py`` to see the figures.
+Run ``pytest -s tests/remote/test_serve_load.py`` to see the figures.
 """
 
 from __future__ import annotations

@@ -115,7 +115,7 @@ def test_samples_are_attributed_to_the_phases_by_their_inline_chains():
             "/work/env-core/src/integrate.rs:51",
             "0x00000000000010a6",
             "interpolate_gathered<2>",
-            "/work/env-core/src/env/road_sampling.rs:192",
+            "/work/env-core/src/env/chunk/road_sampling.rs:192",
             "0x00000000000010b0",
             "step_with_road<2, 8>",
             "/work/env-core/src/env/chunk.rs:300",

@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release -p env-core --bin throughput -- [model] [num_envs] [threads] [steps]`
 //! prints one line `<model> car, N = <n>, <threads> threads: <rate> env-steps/s`;
-//! `python -m suspension_gym.bench` runs it for its "Rust engine alone" column.
+//! `python -m benches.throughput` runs it for its "Rust engine alone" column.
 //!
 //! `throughput --realism ...` steps with every realism option on: measurement noise on the five
 //! sensor signals of every corner, a delay of 2 control steps, the asymmetric damper and a

@@ -1,6 +1,6 @@
 //! The arithmetic of a control step, counted: how many floating-point operations one
 //! sub-environment's physics substep costs, phase by phase, for the compute bound of the
-//! throughput report (`python -m suspension_gym.bench`, `throughput --ops`).
+//! throughput report (`python -m benches.throughput`, `throughput --ops`).
 //!
 //! The generic code (equations of motion, RK4, damper, metrics) is counted by running it once
 //! on [`Counted`], a [`Real`] that counts every operation it performs; the two loops written on

@@ -13,7 +13,7 @@ from ..policies.agents import (
 )
 from .bounds import clairvoyant_bound, compute_bounds, frontier_points, frontier_rows, gap_closed, shipped_bounds_dirs
 from .cli import build_parser, main
-from .evaluate import evaluate, law_and_gains, run_episodes, run_suite
+from .evaluation import evaluate, law_and_gains, run_episodes, run_suite
 from .report import summarise, write_outputs
 from .suite import (
     HELD_OUT_SEED_BASE,

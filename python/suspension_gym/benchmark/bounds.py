@@ -14,7 +14,7 @@ import numpy as np
 from .. import data
 from ..policies import baselines
 from . import bound
-from .evaluate import evaluate
+from .evaluation import evaluate
 from .suite import COMFORT_TERMS, FRONTIER_CONDITION, ROAD_HOLDING_TERMS, Condition, Suite
 
 

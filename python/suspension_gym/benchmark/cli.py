@@ -18,7 +18,7 @@ from ..policies import baselines
 from ..policies.agents import SHIPPED_AGENTS, AgentPolicy, find_shipped_agents, load_agent
 from . import robustness
 from .bounds import compute_bounds, shipped_bounds_dirs
-from .evaluate import run_suite
+from .evaluation import run_suite
 from .report import format_gap_table, format_table, summarise, write_outputs
 from .suite import HELD_OUT_SEED_BASE, HELD_OUT_SUITE, QUICK_SUITE, TUNED_SUFFIX, Suite
 

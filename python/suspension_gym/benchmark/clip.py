@@ -11,7 +11,7 @@ import numpy as np
 from ..envs import render
 from ..policies import baselines
 from ..policies.agents import acting_in
-from .evaluate import law_and_gains, policy_env_kwargs
+from .evaluation import law_and_gains, policy_env_kwargs
 from .suite import Suite
 
 #: Length (s) and frame rate of the benchmark's bump clip.

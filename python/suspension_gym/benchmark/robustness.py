@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..policies import baselines
-from .evaluate import bootstrap_interval, evaluate, law_and_gains, policy_env_kwargs
+from .evaluation import bootstrap_interval, evaluate, law_and_gains, policy_env_kwargs
 
 #: Measurement-noise standard deviations per sensor signal (the signal's unit): an accelerometer
 #: of 0.1 m/s^2 RMS noise, ride-height (stroke) sensors of 0.5 mm, and velocities (integrated or

@@ -9,7 +9,9 @@ import importlib.resources
 import pathlib
 
 #: The source checkout's copy of this directory, relative to the repository root: where
-#: ``python -m suspension_gym.tune`` and the benchmark's ``--bounds-cache`` write by default.
+#: ``python -m suspension_gym.tune`` writes by default, and the recorded reports' runs their
+#: bounds (``--bounds-cache``). An installed package reads its own copy: ``make install``
+#: (or ``make install-dev``) puts the checkout's into ``.venv``.
 CHECKOUT_DIR = pathlib.Path("python") / "suspension_gym" / "data"
 
 

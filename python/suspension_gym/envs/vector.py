@@ -60,7 +60,7 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
     own worker threads."""
 
     model = "half"
-    #: Boxes (gymnasium's VectorEnv declares bare spaces): see :func:`~suspension_gym.envs.make_spaces`.
+    #: Boxes (gymnasium's VectorEnv declares bare spaces): see :func:`~suspension_gym.envs.facts.make_spaces`.
     single_action_space: spaces.Box
     single_observation_space: spaces.Box
 

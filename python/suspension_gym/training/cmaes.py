@@ -24,7 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ..benchmark.evaluate import run_episodes
+from ..benchmark.evaluation import run_episodes
 from ..policies import mlp, residual
 
 #: Inputs beyond this many standard deviations are clipped (as VecNormalize clips).
@@ -167,7 +167,7 @@ class Rollouts:
 
 
 def standardise(obs: np.ndarray, mean: np.ndarray, var: np.ndarray) -> np.ndarray:
-    """Inputs as the exported policy computes them (:class:`suspension_gym.mlp.MlpPolicy`)."""
+    """Inputs as the exported policy computes them (:class:`suspension_gym.policies.mlp.MlpPolicy`)."""
     return np.clip((obs - mean) / np.sqrt(var + EPSILON), -CLIP_OBS, CLIP_OBS)
 
 
