@@ -298,7 +298,11 @@ def test_the_report_describes_the_suite_actually_run(tmp_path):
     assert len(json.loads((out / "suite.json").read_text())["conditions"]) == 2
 
 
-def test_tradeoff_labels_do_not_overlap_and_the_title_names_the_suite(tmp_path):
+def test_tradeoff_labels_do_not_overlap_and_the_title_names_the_suite(tmp_path, monkeypatch):
+    # A clock that races (a loaded machine): the layout must not depend on how fast it runs.
+    adjust_text_module = pytest.importorskip("adjustText")
+    ticks = itertools.count()
+    monkeypatch.setattr(adjust_text_module, "timer", lambda: 0.25 * next(ticks))
     out = tmp_path / "out"
     assert (
         benchmark.main(

@@ -49,6 +49,10 @@ GROUP_STYLE = {
 }
 
 
+#: Iterations of adjustText's label placement in the trade-off plots.
+ADJUST_TEXT_ITERATIONS = 300
+
+
 def tradeoff_figure(rows: list[dict[str, Any]], conditions: str = "", frontier: list[dict[str, Any]] | None = None) -> Any:
     """The comfort / road-holding figure: comfort (ISO Wk heave RMS) against road holding (RMS
     dynamic tyre load ratio), one point per policy, the labels placed apart by adjustText. With
@@ -101,11 +105,15 @@ def tradeoff_figure(rows: list[dict[str, Any]], conditions: str = "", frontier: 
     ax.legend(loc="best")
     ax.margins(0.15)
     fig.tight_layout()
+    # A fixed number of iterations, not adjustText's default of one second: the layout is then
+    # the same on a fast machine and a loaded one (under load the second ran out with labels
+    # still overlapping). 100 iterations clear the quick suite's labels; 300 leave a margin.
     adjust_text(
         texts,
         x=xs,
         y=ys,
         ax=ax,
+        iter_lim=ADJUST_TEXT_ITERATIONS,
         expand=(1.15, 1.4),
         ensure_inside_axes=True,
         arrowprops={"arrowstyle": "-", "color": "0.5", "lw": 0.6},
