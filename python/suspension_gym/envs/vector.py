@@ -240,9 +240,11 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
         return tuple(frames)
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Close the render window, if any."""
-        if self._view is not None:
-            self._view.close()
+        """Close the render window, if any (also for an env whose construction was refused:
+        gymnasium's ``__del__`` closes it)."""
+        view = getattr(self, "_view", None)
+        if view is not None:
+            view.close()
             self._view = None
 
     def _parameter_infos(self, began: np.ndarray) -> dict[str, np.ndarray]:
