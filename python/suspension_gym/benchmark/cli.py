@@ -1,5 +1,6 @@
-"""``python -m suspension_gym.benchmark``: the benchmark's command line (see the docs' benchmark
-page, or ``--help``)."""
+"""The benchmark: every classical law and any trained agents over a declared suite, against the
+clairvoyant optimum of every episode; the report, its tables and plots go to ``--out``.
+Reference: docs/benchmark.md, "The suite and the report"."""
 
 from __future__ import annotations
 
