@@ -37,7 +37,8 @@ def _class_list(text: str) -> tuple[str, ...]:
     return tuple(c.strip().upper() for c in text.split(",") if c.strip())
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """argparse type: a whole number >= 1 (the training CLI takes it too)."""
     try:
         value = int(text)
     except ValueError:
@@ -59,7 +60,7 @@ def _positive_float(text: str) -> float:
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
     """The module docstring as it is written, and every option's default (options whose default
-    is None say in their help what they default to)."""
+    is None say in their help what they default to); the training CLI's too."""
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         if action.default is None:
@@ -115,7 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--bump-speeds", type=_float_list, help=f"bump speeds in km/h, empty for none {default('bump_speeds_kmh')}"
     )
-    parser.add_argument("--seeds", type=_positive_int, help=f"seeds per ISO condition {default('seeds_per_condition')}")
+    parser.add_argument("--seeds", type=positive_int, help=f"seeds per ISO condition {default('seeds_per_condition')}")
     parser.add_argument("--seed-base", type=int, help=f"first evaluation seed {default('seed_base')}")
     parser.add_argument("--duration", type=_positive_float, help=f"episode duration (s) {default('episode_duration')}")
     parser.add_argument("--no-plots", action="store_true", help="tables only")

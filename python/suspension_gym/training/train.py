@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from .. import HALF_CAR_ID, QUARTER_CAR_ID
+from ..benchmark.cli import HelpFormatter, positive_int
 from ..benchmark.suite import SEED_BASE
 from ..policies import baselines, mlp, residual
 from ..policies.agents import import_sb3
@@ -193,16 +194,6 @@ def _net(text: str) -> list[int]:
     return sizes
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return value
-
-
 def _population(text: str) -> int:
     value = _non_negative_int(text)
     if value == 1:
@@ -218,16 +209,6 @@ def _non_negative_int(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
     return value
-
-
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The module docstring as it is written, and every option's default (options whose default
-    is None say in their help what they default to)."""
-
-    def _get_help_string(self, action: argparse.Action) -> str | None:
-        if action.default is None:
-            return action.help
-        return super()._get_help_string(action)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -247,17 +228,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="algorithm: PPO, SAC, TD3 (Stable-Baselines3) or cmaes (evolution strategy over the network's weights, "
         "suspension_gym.training.cmaes; no torch)",
     )
-    parser.add_argument("--timesteps", type=_positive_int, default=24_000_000, help="environment steps to train")
-    parser.add_argument("--n-envs", type=_positive_int, default=64, help="environments stepped together")
-    parser.add_argument("--num-threads", type=_positive_int, default=1, help="engine threads (the learner uses the rest)")
+    parser.add_argument("--timesteps", type=positive_int, default=24_000_000, help="environment steps to train")
+    parser.add_argument("--n-envs", type=positive_int, default=64, help="environments stepped together")
+    parser.add_argument("--num-threads", type=positive_int, default=1, help="engine threads (the learner uses the rest)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the training environments and the learner")
     parser.add_argument("--eval-every", type=_non_negative_int, default=2_000_000, help="timesteps between evaluations (0: none)")
-    parser.add_argument("--eval-episodes", type=_positive_int, default=16, help="episodes per evaluation")
+    parser.add_argument("--eval-episodes", type=positive_int, default=16, help="episodes per evaluation")
     parser.add_argument("--gamma", type=float, default=0.95, help="discount factor")
     parser.add_argument("--learning-rate", type=float, default=3e-4, help="learning rate")
-    parser.add_argument("--n-steps", type=_positive_int, default=256, help="PPO: steps per environment per update")
-    parser.add_argument("--batch-size", type=_positive_int, default=2048, help="PPO: minibatch size")
-    parser.add_argument("--n-epochs", type=_positive_int, default=10, help="PPO: epochs per update")
+    parser.add_argument("--n-steps", type=positive_int, default=256, help="PPO: steps per environment per update")
+    parser.add_argument("--batch-size", type=positive_int, default=2048, help="PPO: minibatch size")
+    parser.add_argument("--n-epochs", type=positive_int, default=10, help="PPO: epochs per update")
     parser.add_argument("--ent-coef", type=float, default=0.0, help="PPO: entropy coefficient")
     parser.add_argument("--log-std-init", type=float, default=-1.0, help="PPO: initial log std of the actions")
     parser.add_argument(
@@ -267,9 +248,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="SAC/TD3: environment steps (summed over the environments) collected before the first gradient update",
     )
     parser.add_argument(
-        "--off-policy-batch-size", type=_positive_int, default=256, help="SAC/TD3: minibatch size of each gradient update"
+        "--off-policy-batch-size", type=positive_int, default=256, help="SAC/TD3: minibatch size of each gradient update"
     )
-    parser.add_argument("--buffer-size", type=_positive_int, default=1_000_000, help="SAC/TD3: replay buffer size")
+    parser.add_argument("--buffer-size", type=positive_int, default=1_000_000, help="SAC/TD3: replay buffer size")
     parser.add_argument(
         "--population",
         type=_population,
@@ -277,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="cmaes: candidates per generation, at least 2 (0: CMA-ES's 4 + 3 ln(n))",
     )
     parser.add_argument(
-        "--episodes-per-candidate", type=_positive_int, default=32, help="cmaes: episodes each candidate drives per generation"
+        "--episodes-per-candidate", type=positive_int, default=32, help="cmaes: episodes each candidate drives per generation"
     )
     parser.add_argument("--sigma", type=float, default=0.02, help="cmaes: initial step size of the search")
     parser.add_argument("--net", type=_net, default="64,64", help="hidden layer sizes, comma separated")
