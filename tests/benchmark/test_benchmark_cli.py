@@ -360,3 +360,19 @@ def test_the_held_out_suite_runs_conditions_and_seeds_nothing_else_uses(tmp_path
     with pytest.raises(SystemExit):
         benchmark.main(["--held-out", "--quick", "--out", str(out)])
     assert "--held-out: not allowed with --quick" in capsys.readouterr().err
+
+
+def test_bounds_cache_puts_the_bounds_where_it_is_told(tmp_path):
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    argv = ["--quick", "--no-agent", "--no-plots", "--no-robustness", "--policies", "passive,skyhook_on_off"]
+    assert (
+        benchmark.main(
+            [*argv, "--classes", "B", "--speeds", "60", "--seeds", "1", "--duration", "0.2"]
+            + ["--out", str(out), "--bounds-cache", str(cache)]
+        )
+        == 0
+    )
+    assert sorted(p.suffix for p in cache.iterdir()) and all(p.suffix == ".npz" for p in cache.iterdir())
+    assert not (out / "bounds").exists()
+    rows = {r["policy"]: r for r in _summary(out)}
+    assert rows["skyhook_on_off"]["gap_closed"] != ""

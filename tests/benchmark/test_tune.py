@@ -209,3 +209,17 @@ def test_the_shipped_gains_cover_every_law_of_the_default_rewards(model):
             action, _ = baselines.make(name, e, gains="tuned").predict(obs)
             assert e.action_space.contains(action), name
             obs, *_ = e.step(action)
+
+
+def test_the_default_out_is_the_checkouts_shipped_file_and_is_asked_for_elsewhere(tmp_path, monkeypatch, capsys):
+    # Outside a checkout there is no shipped file to update: --out is required (and nothing runs).
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as e:
+        tune.main(["--laws", "passive", "--budget", "1"])
+    assert e.value.code == 2
+    assert "--out is required outside the source checkout" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+    # In a checkout, its shipped file is the default: the help says so.
+    with pytest.raises(SystemExit):
+        tune.main(["--help"])
+    assert str(tune.CHECKOUT_GAINS_FILE) in " ".join(capsys.readouterr().out.split())
