@@ -14,7 +14,9 @@ use crate::error::{Error, Result};
 use crate::road::{
     Bump, BumpSide, Iso8608, IsoRoad, RoadSpec, SpectralWeighting, TrackCoherence, Tracks,
 };
-use crate::vehicle::{ModelKind, ModelOptions, MrDamper, SPENCER_DRIVER_TAU, VehicleParams};
+use crate::vehicle::{
+    DamperModel, ModelKind, ModelOptions, MrDamper, SPENCER_DRIVER_TAU, VehicleParams,
+};
 
 /// A keyword argument's value.
 #[derive(Clone, Debug, PartialEq)]
@@ -579,25 +581,44 @@ pub fn vehicle_params(kw: &mut Kwargs, model: ModelKind) -> Result<VehicleParams
 /// `damper_model` with `compression_ratio` or `mr_force_scale`).
 pub fn model_options(kw: &mut Kwargs, tire_liftoff_default: bool) -> Result<ModelOptions> {
     let defaults = ModelOptions::default();
-    let ratio = kw.f64("compression_ratio")?;
-    let scale = kw.f64("mr_force_scale")?;
+    let compression_ratio = kw.f64("compression_ratio")?;
+    let mr_force_scale = kw.f64("mr_force_scale")?;
     let model = kw.str_or("damper_model", "linear")?;
-    let only_for = |name: &str, model: &str| {
+    let options = ModelOptions {
+        tire_liftoff: kw.bool_or("tire_liftoff", tire_liftoff_default)?,
+        travel_limit: kw.f64_or("travel_limit", defaults.travel_limit)?,
+        bump_stop_stiffness: kw.f64_or("bump_stop_stiffness", defaults.bump_stop_stiffness)?,
+        damper: damper_model(&model, compression_ratio, mr_force_scale)?,
+    };
+    options.validate()?;
+    Ok(options)
+}
+
+/// The damper of the keywords `damper_model` (`name`), `compression_ratio` and
+/// `mr_force_scale` (None where not given): each of the last two applies to its model only.
+pub fn damper_model(
+    name: &str,
+    compression_ratio: Option<f64>,
+    mr_force_scale: Option<f64>,
+) -> Result<DamperModel> {
+    let only_for = |keyword: &str, model: &str| {
         Err(Error::invalid(
-            name,
+            keyword,
             format!("applies to damper_model=\"{model}\" only"),
         ))
     };
-    if ratio.is_some() && model != "asymmetric" {
+    if compression_ratio.is_some() && name != "asymmetric" {
         return only_for("compression_ratio", "asymmetric");
     }
-    if scale.is_some() && model != "mr" {
+    if mr_force_scale.is_some() && name != "mr" {
         return only_for("mr_force_scale", "mr");
     }
-    let (compression_ratio, mr) = match model.as_str() {
-        "linear" => (1.0, None),
-        "asymmetric" => (ratio.unwrap_or(DEFAULT_COMPRESSION_RATIO), None),
-        "mr" => (1.0, Some(MrDamper::spencer_1997(scale.unwrap_or(1.0))?)),
+    let damper = match name {
+        "linear" => DamperModel::Linear,
+        "asymmetric" => DamperModel::Asymmetric {
+            compression_ratio: compression_ratio.unwrap_or(DEFAULT_COMPRESSION_RATIO),
+        },
+        "mr" => DamperModel::Mr(MrDamper::spencer_1997(mr_force_scale.unwrap_or(1.0))?),
         other => {
             return Err(Error::invalid(
                 "damper_model",
@@ -605,21 +626,14 @@ pub fn model_options(kw: &mut Kwargs, tire_liftoff_default: bool) -> Result<Mode
             ));
         }
     };
-    let options = ModelOptions {
-        tire_liftoff: kw.bool_or("tire_liftoff", tire_liftoff_default)?,
-        travel_limit: kw.f64_or("travel_limit", defaults.travel_limit)?,
-        bump_stop_stiffness: kw.f64_or("bump_stop_stiffness", defaults.bump_stop_stiffness)?,
-        compression_ratio,
-        mr,
-    };
-    options.validate()?;
-    Ok(options)
+    damper.validate()?;
+    Ok(damper)
 }
 
 /// Parse `damper_tau` (s): 0 (an ideal damper) by default, and for the MR damper the time
 /// constant of Spencer et al.'s current driver ([`SPENCER_DRIVER_TAU`]).
 pub fn damper_tau(kw: &mut Kwargs, options: &ModelOptions) -> Result<f64> {
-    let default = if options.mr.is_some() {
+    let default = if options.mr().is_some() {
         SPENCER_DRIVER_TAU
     } else {
         0.0

@@ -41,7 +41,8 @@ pub use error::{Error, ErrorKind, Result};
 pub use integrate::{StageTime, rk4_step};
 pub use keywords::{
     ENV_KEYWORD_GROUPS, EnvKind, Keyword, ROAD_PROFILE_KEYWORD_GROUPS, RoadProfileRequest,
-    SIMULATE_KEYWORD_GROUPS, Scope, Value, controller_of, env_keywords, keyword_names,
+    SIMULATE_KEYWORD_GROUPS, Scope, Value, controller_of, damper_model, env_keywords,
+    keyword_names,
 };
 pub use metrics::transmissibility;
 /// The linear-algebra crate of the public API (LQR design matrices).
@@ -49,4 +50,4 @@ pub use nalgebra;
 pub use real::{Lanes, Real};
 pub use road::{Bump, Iso8608, IsoRoad, RoadSpec, SpectralWeighting, SynthScratch, road_key};
 pub use simulate::{SimulationConfig, SimulationResult, simulate};
-pub use vehicle::{ModelKind, ModelShape, VehicleParams};
+pub use vehicle::{DamperModel, ModelKind, ModelShape, VehicleParams};

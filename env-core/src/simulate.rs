@@ -247,8 +247,8 @@ fn run<const W: usize, const S: usize>(
         let held = damper.respond(&mut coefficient, &command);
         // The MR damper's force over the step: its viscous coefficient and held force, from
         // the voltage held; the other dampers' coefficient as it is.
-        let fields = car.options.mr.map(|mr| held.map(|u| mr.field(u)));
-        let (viscous, mr_held) = match (&car.options.mr, &fields) {
+        let fields = car.options.mr().map(|mr| held.map(|u| mr.field(u)));
+        let (viscous, mr_held) = match (car.options.mr(), &fields) {
             (Some(mr), Some(fields)) => {
                 let terms: [(f64, f64); W] = std::array::from_fn(|w| {
                     mr.force_terms(
@@ -319,7 +319,7 @@ fn run<const W: usize, const S: usize>(
                     }
                 },
             );
-            if let (Some(mr), Some(fields)) = (&car.options.mr, &fields) {
+            if let (Some(mr), Some(fields)) = (car.options.mr(), &fields) {
                 let end = car.kinematics(&state).stroke;
                 for w in 0..W {
                     mr.advance(

@@ -4,6 +4,7 @@
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use env_core::{ClippedLqg, ObservationPolicy, PolicyLaw, PolicySetup, Value};
 
@@ -26,6 +27,22 @@ fn number_map(name: &str, value: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<(Str
             "invalid `{name}`: must be a dict of names to numbers"
         ))),
     }
+}
+
+/// The entry `name` of an environment's facts (`Policy`'s `facts`).
+fn fact<'py, T: pyo3::conversion::FromPyObjectOwned<'py>>(
+    facts: &Bound<'py, PyDict>,
+    name: &str,
+) -> PyResult<T> {
+    let value = facts.get_item(name)?.ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "invalid `facts`: has no {name:?}; pass the environment's facts (suspension_gym.baselines.env_facts)"
+        ))
+    })?;
+    value.extract::<T>().map_err(|e| {
+        let e: PyErr = e.into();
+        PyValueError::new_err(format!("invalid `facts[{name:?}]`: {e}"))
+    })
 }
 
 /// A float32 array of `observation` with `dim` columns: (rows or None for a single row).
@@ -90,29 +107,35 @@ fn read_flags(flags: Option<&Bound<'_, PyAny>>, rows: usize) -> PyResult<Option<
 
 #[pymethods]
 impl Policy {
-    /// `Policy(controller, model, params, observation_names, normalize_actions,
-    /// controller_params=None, lqr_gain=None, filter_gain=None, gains=None, control_dt=0.01,
-    /// physics_dt=0.001)`.
+    /// `Policy(controller, facts, controller_params=None, lqr_gain=None, filter_gain=None,
+    /// gains=None)`: `facts` is the environment's facts as a dict (`baselines.env_facts`).
     #[new]
-    #[pyo3(signature = (controller, model, params, observation_names, normalize_actions, controller_params=None, lqr_gain=None, filter_gain=None, gains=None, control_dt=0.01, physics_dt=0.001, compression_ratio=1.0, mr_force_scale=None))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (controller, facts, controller_params=None, lqr_gain=None, filter_gain=None, gains=None))]
     fn new(
         controller: &str,
-        model: &str,
-        params: Option<&Bound<'_, PyAny>>,
-        observation_names: Vec<String>,
-        normalize_actions: bool,
+        facts: &Bound<'_, PyDict>,
         controller_params: Option<&Bound<'_, PyAny>>,
         lqr_gain: Option<Vec<f64>>,
         filter_gain: Option<Vec<f64>>,
         gains: Option<&Bound<'_, PyAny>>,
-        control_dt: f64,
-        physics_dt: f64,
-        compression_ratio: f64,
-        mr_force_scale: Option<f64>,
     ) -> PyResult<Self> {
-        let model = model_kind(model)?;
-        let params = params_from(model, None, params)?;
+        let model: String = fact(facts, "model")?;
+        let params: Option<Bound<'_, PyAny>> = fact(facts, "params")?;
+        let observation_names: Vec<String> = fact(facts, "observation_names")?;
+        let normalize_actions: bool = fact(facts, "normalize_actions")?;
+        let control_dt: f64 = fact(facts, "control_dt")?;
+        let physics_dt: f64 = fact(facts, "physics_dt")?;
+        let damper_name: String = fact(facts, "damper_model")?;
+        let compression_ratio: f64 = fact(facts, "compression_ratio")?;
+        let mr_force_scale: Option<f64> = fact(facts, "mr_force_scale")?;
+        let damper = env_core::damper_model(
+            &damper_name,
+            (damper_name == "asymmetric").then_some(compression_ratio),
+            mr_force_scale,
+        )
+        .map_err(value_error)?;
+        let model = model_kind(&model)?;
+        let params = params_from(model, None, params.as_ref())?;
         let law_params = number_map("controller_params", controller_params)?;
         let gains = number_map("gains", gains)?;
         let law = if controller == "clipped_lqg" {
@@ -150,8 +173,7 @@ impl Policy {
                 gains: &gains,
                 control_dt,
                 physics_dt,
-                compression_ratio,
-                mr_force_scale,
+                damper,
             },
         )
         .map_err(value_error)?;

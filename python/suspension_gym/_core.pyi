@@ -237,29 +237,23 @@ class Policy:
     def __new__(
         cls,
         controller: str,
-        model: str,
-        params: dict[str, float] | None,
-        observation_names: list[str],
-        normalize_actions: bool,
+        facts: dict[str, Any],
         controller_params: dict[str, float] | None = None,
         lqr_gain: list[float] | None = None,
         filter_gain: list[float] | None = None,
         gains: dict[str, float] | None = None,
-        control_dt: float = 0.01,
-        physics_dt: float = 0.001,
-        compression_ratio: float = 1.0,
-        mr_force_scale: float | None = None,
     ) -> Policy:
-        """The law ``controller`` for a vehicle ``model`` with ``params`` overrides, reading the
-        observation entries ``observation_names``; ``lqr_gain`` (n_dampers x state length,
+        """The law ``controller`` for the environment of ``facts`` (``baselines.env_facts``: its
+        ``model``, ``params``, ``observation_names``, ``normalize_actions``, ``control_dt``,
+        ``physics_dt`` and damper: ``damper_model``, ``compression_ratio``, ``mr_force_scale``);
+        ``lqr_gain`` (n_dampers x state length,
         row-major) for the clipped LQR and LQG, ``filter_gain`` (state length x 5 n_dampers,
         row-major) for the LQG, whose filter predicts over ``control_dt`` with RK4 steps of
         ``physics_dt`` (s); ``gains``: law gains per damper (``c_sky``, ``c_gnd``, ``c_on`` with
         the corner's suffix) in place of the vehicle's, the actions staying within its
-        [c_min, c_max]; ``compression_ratio``: the env's asymmetric damper (its compression
-        coefficient over the rebound one), whose command the policy inverts in compression;
-        ``mr_force_scale``: the env's MR damper (``damper_model="mr"``), whose voltage the policy
-        commands for the law's coefficient (the inverse of its post-yield force; the passive law holds one voltage)."""
+        [c_min, c_max]. On the asymmetric damper the policy inverts the command in compression;
+        on the MR damper it commands the voltage for the law's coefficient (the inverse of its
+        post-yield force; the passive law holds one voltage)."""
     def act(self, observation: Any, episode_start: Any = None) -> _F32:
         """Actions for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``;
         ``episode_start`` (one bool per row, or one) restarts the flagged rows' filters (a

@@ -102,3 +102,27 @@ def test_bad_damper_models_are_refused_by_name(kwargs, name):
         gym.make(HALF_CAR_ID, **kwargs)
     with pytest.raises(ValueError, match=name):
         suspension_gym.simulate(**kwargs)
+
+
+def test_the_damper_reads_back_as_asked_and_the_policies_build_on_it():
+    """An asymmetric damper of ratio 1 is still the asymmetric one (not renamed linear); every
+    damper's facts reach the baseline policies through the env's facts, not loose values."""
+    for kwargs, expected in [
+        ({}, ("linear", 1.0, None)),
+        ({"damper_model": "asymmetric", "compression_ratio": 1.0}, ("asymmetric", 1.0, None)),
+        ({"damper_model": "asymmetric"}, ("asymmetric", 0.5, None)),
+        ({"damper_model": "mr", "mr_force_scale": 0.5}, ("mr", 1.0, 0.5)),
+    ]:
+        env = gym.make(HALF_CAR_ID, **kwargs).unwrapped
+        assert (env.damper_model, env.compression_ratio, env.mr_force_scale) == expected, kwargs
+        facts = baselines.env_facts(env)
+        assert (facts["damper_model"], facts["compression_ratio"], facts["mr_force_scale"]) == expected
+        obs, _ = env.reset(seed=0)
+        assert np.all(np.isfinite(baselines.make("skyhook_continuous", env)(obs)))
+    env = gym.make(HALF_CAR_ID)
+    with pytest.raises(ValueError, match='has no "damper_model"'):
+        suspension_gym._core.Policy("passive", {k: v for k, v in baselines.env_facts(env).items() if k != "damper_model"})
+    with pytest.raises(ValueError, match="compression_ratio"):
+        suspension_gym._core.Policy(
+            "passive", {**baselines.env_facts(env), "damper_model": "asymmetric", "compression_ratio": 0.0}
+        )

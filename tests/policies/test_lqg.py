@@ -288,6 +288,6 @@ def test_design_overrides_and_errors():
     with pytest.raises(ValueError, match="measurement_noise_scale"):
         baselines.make("clipped_lqg", env, measurement_noise_scale=-1.0)
     with pytest.raises(ValueError, match="filter_gain"):
-        _core.Policy("clipped_lqg", "half", None, list(env.unwrapped.observation_names), False, None, [0.0] * 16, [0.0] * 79)
+        _core.Policy("clipped_lqg", baselines.env_facts(env), None, [0.0] * 16, [0.0] * 79)
     with pytest.raises(ValueError, match="filter_gain"):
-        _core.Policy("passive", "half", None, list(env.unwrapped.observation_names), False, None, None, [0.0] * 80)
+        _core.Policy("passive", baselines.env_facts(env), None, None, [0.0] * 80)

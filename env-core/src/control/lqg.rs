@@ -29,7 +29,7 @@ use super::lqr::ClippedLqr;
 use crate::env::SENSOR_SIGNALS;
 use crate::error::{Error, Result};
 use crate::integrate::rk4_step;
-use crate::vehicle::{ModelKind, ModelOptions, ModelVisitor, Vehicle, VehicleParams};
+use crate::vehicle::{DamperModel, ModelKind, ModelOptions, ModelVisitor, Vehicle, VehicleParams};
 
 /// Number of sensor signals per corner ([`SENSOR_SIGNALS`]).
 pub const SIGNALS_PER_CORNER: usize = SENSOR_SIGNALS.len();
@@ -219,19 +219,19 @@ pub struct Estimator<const W: usize, const S: usize> {
 }
 
 impl<const W: usize, const S: usize> Estimator<W, S> {
-    /// The filter of `lqg` for a vehicle with `params` and a damper of `compression_ratio`
-    /// (1: linear; see `ModelOptions::compression_ratio`) observed every `control_dt` s and
+    /// The filter of `lqg` for a vehicle with `params` and `damper` (linear or asymmetric: the
+    /// filter models a damper of known coefficient) observed every `control_dt` s and
     /// integrated with RK4 steps of `physics_dt` s (the environment's; `control_dt` a whole
     /// multiple of `physics_dt`).
     pub fn new(
         lqg: ClippedLqg,
         params: &VehicleParams,
-        compression_ratio: f64,
+        damper: DamperModel,
         control_dt: f64,
         physics_dt: f64,
     ) -> Result<Self> {
         let options = ModelOptions {
-            compression_ratio,
+            damper,
             ..ModelOptions::linear()
         };
         let car = Vehicle::<W, S>::new(params, options)?;
@@ -415,8 +415,14 @@ mod tests {
         let car = HalfCar::new(&VehicleParams::thesis_half(), ModelOptions::linear()).unwrap();
         let x0 = [0.01, -0.2, 0.003, 0.1, -0.004, 0.5, 0.002, -0.3];
         for filter in [vec![0.0; 80], vec![0.01; 80]] {
-            let est = Estimator::<2, 8>::new(gains::<2, 8>(filter), &car.params, 1.0, 0.01, 0.001)
-                .unwrap();
+            let est = Estimator::<2, 8>::new(
+                gains::<2, 8>(filter),
+                &car.params,
+                DamperModel::Linear,
+                0.01,
+                0.001,
+            )
+            .unwrap();
             assert!(track(&est, x0, x0, [900.0, 1500.0], 300, 300) < 1e-12);
         }
     }
@@ -459,10 +465,17 @@ mod tests {
     fn a_kalman_gain_corrects_a_wrong_initial_estimate() {
         let p = VehicleParams::thesis_half();
         let c = [1290.0, 1620.0];
-        let open =
-            Estimator::<2, 8>::new(gains::<2, 8>(vec![0.0; 80]), &p, 1.0, 0.01, 0.001).unwrap();
+        let open = Estimator::<2, 8>::new(
+            gains::<2, 8>(vec![0.0; 80]),
+            &p,
+            DamperModel::Linear,
+            0.01,
+            0.001,
+        )
+        .unwrap();
         let gain = kalman_gain(&open, c);
-        let est = Estimator::<2, 8>::new(gains::<2, 8>(gain), &p, 1.0, 0.01, 0.001).unwrap();
+        let est = Estimator::<2, 8>::new(gains::<2, 8>(gain), &p, DamperModel::Linear, 0.01, 0.001)
+            .unwrap();
         let x0 = [0.02, -0.3, 0.005, 0.2, -0.01, 0.6, 0.004, -0.4];
         // Start from the equilibrium while the car moves: the error dies out within a second.
         let error = track(&est, x0, [0.0; 8], c, 100, 10);
@@ -507,20 +520,26 @@ mod tests {
         let p = VehicleParams::thesis_half();
         let lqg = gains::<2, 8>(vec![0.0; 80]);
         assert_eq!(
-            Estimator::<2, 8>::new(lqg.clone(), &p, 1.0, 0.0105, 0.001)
+            Estimator::<2, 8>::new(lqg.clone(), &p, DamperModel::Linear, 0.0105, 0.001)
                 .unwrap_err()
                 .name,
             "control_dt"
         );
         assert_eq!(
-            Estimator::<2, 8>::new(lqg.clone(), &p, 1.0, 0.01, -1.0)
+            Estimator::<2, 8>::new(lqg.clone(), &p, DamperModel::Linear, 0.01, -1.0)
                 .unwrap_err()
                 .name,
             "physics_dt"
         );
         assert!(
-            Estimator::<1, 4>::new(lqg, &VehicleParams::thesis_quarter(), 1.0, 0.01, 0.001)
-                .is_err()
+            Estimator::<1, 4>::new(
+                lqg,
+                &VehicleParams::thesis_quarter(),
+                DamperModel::Linear,
+                0.01,
+                0.001
+            )
+            .is_err()
         );
     }
 }

@@ -9,7 +9,9 @@ use nalgebra::DMatrix;
 
 use super::{DamperConstants, STROKE_VELOCITY_EPSILON};
 use crate::error::{Error, Result};
-use crate::vehicle::{BodyMotion, ModelKind, ModelOptions, ModelVisitor, Vehicle, VehicleParams};
+use crate::vehicle::{
+    BodyMotion, DamperModel, ModelKind, ModelOptions, ModelVisitor, Vehicle, VehicleParams,
+};
 
 /// Names of the outputs of [`linear_model`]'s C and D for `model`: heave (pitch, roll)
 /// acceleration, then per wheel the dynamic tyre load ratio and the stroke over travel.
@@ -44,8 +46,7 @@ pub fn linear_model_of(params: &VehicleParams, travel_limit: f64) -> Result<Stat
         tire_liftoff: false,
         travel_limit,
         bump_stop_stiffness: 0.0,
-        compression_ratio: 1.0,
-        mr: None,
+        damper: DamperModel::Linear,
     };
     params.model.dispatch(Design(params, options))
 }

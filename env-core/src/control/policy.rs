@@ -14,7 +14,7 @@ use super::lqg::{ClippedLqg, Estimator, SIGNALS_PER_CORNER};
 use super::{Controller, DamperConstants, DamperSignals};
 use crate::env::SENSOR_SIGNALS;
 use crate::error::{Error, Result};
-use crate::vehicle::{ModelOptions, ModelVisitor, MrDamper, Vehicle, VehicleParams};
+use crate::vehicle::{DamperModel, ModelOptions, ModelVisitor, Vehicle, VehicleParams};
 
 /// What a baseline policy evaluates.
 #[derive(Clone, Debug, PartialEq)]
@@ -40,15 +40,11 @@ pub struct PolicySetup<'a> {
     pub control_dt: f64,
     /// The environment's RK4 step (s): the LQG's filter integrates with it.
     pub physics_dt: f64,
-    /// The environment's damper: its compression coefficient over the rebound one (1 for the
-    /// linear damper). The laws decide the coefficient the damper should act with; with an
-    /// asymmetric damper in compression (the observed stroke velocity < 0) the policy commands
-    /// that coefficient over the ratio, the command the damper turns into it (then clipped).
-    pub compression_ratio: f64,
-    /// The environment's MR damper's force scale (`damper_model="mr"`), or None for the other
-    /// dampers. The policy then commands the voltage that makes the MR damper act with the
-    /// coefficient the law wants ([`crate::vehicle::MrDamper::voltage_for`]).
-    pub mr_force_scale: Option<f64>,
+    /// The environment's damper. The laws decide the coefficient the damper should act with;
+    /// the policy commands what makes the damper act with it: on an asymmetric damper in
+    /// compression (the observed stroke velocity < 0) that coefficient over the ratio, on the
+    /// MR damper the voltage of [`crate::vehicle::MrDamper::voltage_for`] (then clipped).
+    pub damper: DamperModel,
 }
 
 /// The names of the law gains of a vehicle: per damper (with its corner's suffix, e.g.
@@ -157,13 +153,8 @@ fn find(names: &[String], name: &str) -> Result<usize> {
 impl<const W: usize, const S: usize> Typed<W, S> {
     fn new(law: PolicyLaw, setup: &PolicySetup<'_>) -> Result<Self> {
         let (params, names) = (setup.params, setup.observation_names);
-        let mr = setup
-            .mr_force_scale
-            .map(MrDamper::spencer_1997)
-            .transpose()?;
         let options = ModelOptions {
-            compression_ratio: setup.compression_ratio,
-            mr,
+            damper: setup.damper,
             ..ModelOptions::default()
         };
         let car = Vehicle::<W, S>::new(params, options)?;
@@ -214,7 +205,7 @@ impl<const W: usize, const S: usize> Typed<W, S> {
                 TypedLaw::Controller(controller)
             }
             PolicyLaw::Lqg(lqg) => {
-                if mr.is_some() {
+                if options.mr().is_some() {
                     return Err(Error::invalid(
                         "damper_model",
                         "clipped_lqg's filter models a damper of known coefficient (linear or asymmetric), not the MR damper's hysteresis",
@@ -227,7 +218,7 @@ impl<const W: usize, const S: usize> Typed<W, S> {
                 let estimator = Estimator::new(
                     lqg,
                     params,
-                    setup.compression_ratio,
+                    setup.damper,
                     setup.control_dt,
                     setup.physics_dt,
                 )?;
@@ -433,8 +424,7 @@ impl ObservationPolicy {
                 gains: &[],
                 control_dt: 0.01,
                 physics_dt: 0.001,
-                compression_ratio: 1.0,
-                mr_force_scale: None,
+                damper: DamperModel::Linear,
             },
         )
     }
@@ -574,8 +564,7 @@ mod tests {
             gains: &gains,
             control_dt: 0.01,
             physics_dt: 0.001,
-            compression_ratio: 1.0,
-            mr_force_scale: None,
+            damper: DamperModel::Linear,
         };
         let law = Controller::Law(Law::from_name("skyhook_on_off", &[]).unwrap());
         let mut pi =
@@ -624,8 +613,7 @@ mod tests {
             gains: &[],
             control_dt: 0.01,
             physics_dt: 0.001,
-            compression_ratio: 1.0,
-            mr_force_scale: None,
+            damper: DamperModel::Linear,
         };
         let make = || ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg.clone()), &setup).unwrap();
         let rows: Vec<Vec<f32>> = (0..3)
@@ -707,8 +695,7 @@ mod tests {
             gains: &[],
             control_dt: 0.01,
             physics_dt: 0.001,
-            compression_ratio: 1.0,
-            mr_force_scale: None,
+            damper: DamperModel::Linear,
         };
         let e = ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg), &setup).unwrap_err();
         assert!(e.message.contains("\"damping\""), "{e}");

@@ -136,7 +136,7 @@ impl<const W: usize> OutputAdjoint<W> {
 /// adds to `s_bar` and `c_bar` the adjoints of the state and of the damping given the adjoint
 /// `ds_bar` of the state derivative and `out_bar` of the tyre forces and strokes. Reads of the
 /// vehicle: `spring_stiffness`, `tire_stiffness`, `tire_force_floor`, `inv_unsprung_mass`,
-/// `options.travel_limit`, `options.bump_stop_stiffness`, `options.compression_ratio`, `has_anti_roll`,
+/// `options.travel_limit`, `options.bump_stop_stiffness`, `options.damper`, `has_anti_roll`,
 /// `anti_roll_stiffness`, `anti_roll_partner`, `WHEEL_OFFSET`, `HAS_ROLL`, and through `body`
 /// the levers and inertias ([`BodyMotions::of`]).
 ///
@@ -204,7 +204,7 @@ pub fn eval_vjp<const W: usize, const S: usize>(
         // linear in c and V, dF/dc = F / c and dF/dV = c times the side's factor.
         let velocity = kin.stroke_velocity[w];
         if car.is_asymmetric() {
-            let ratio = car.options.compression_ratio;
+            let ratio = car.options.compression_ratio();
             velocity_bar[w] = force_bar[w] * (c[w] * car.damping_in_effect(1.0, velocity));
             c_bar[w] += force_bar[w] * (velocity.max(0.0) + velocity.min(0.0) * ratio);
         } else {
@@ -694,7 +694,7 @@ impl ClairvoyantEpisode {
                 Ok(Box::new(Episode::<W, S>::new(self.config, self.seed)?))
             }
         }
-        if config.options.mr.is_some() {
+        if config.options.mr().is_some() {
             return Err(Error::invalid(
                 "damper_model",
                 "the clairvoyant bound differentiates the linear and asymmetric dampers only, not the MR damper's hysteresis",

@@ -107,7 +107,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
     /// (V): its viscous coefficient (N*s/m) and held force (N) per damper.
     #[inline(always)]
     fn mr_terms(&self, shared: &Shared<W, S>, voltage: &[L; W]) -> ([L; W], [L; W]) {
-        let mr = shared.car.options.mr.as_ref().expect("an MR damper");
+        let mr = shared.car.options.mr().expect("an MR damper");
         let mut viscous = [L::splat(0.0); W];
         let mut held = [L::splat(0.0); W];
         for w in 0..W {
@@ -211,7 +211,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             }
         }
         let mut out = Outputs::zeroed();
-        if shared.car.options.mr.is_some() {
+        if shared.car.options.mr().is_some() {
             self.evaluate_now::<false, true>(shared, &self.coefficient, &road, &mut out);
         } else if shared.car.is_asymmetric() {
             self.evaluate_now::<true, false>(shared, &self.coefficient, &road, &mut out);
@@ -295,7 +295,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
     ) {
         // The damper model is decided here, once: each variant is its own kernel, with no
         // branch on it inside (see `Vehicle::eval_into_with`).
-        if shared.car.options.mr.is_some() {
+        if shared.car.options.mr().is_some() {
             self.step_dispatch::<false, true>(shared, io, scratch)
         } else if shared.car.is_asymmetric() {
             self.step_dispatch::<true, false>(shared, io, scratch)
@@ -438,7 +438,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             // coefficient, and its held force.
             let (mut coefficient, mut mr_held) = (held, [zero; W]);
             let mut fields = [MrField::zero(); W];
-            if let (true, Some(mr)) = (MR, &shared.car.options.mr) {
+            if let (true, Some(mr)) = (MR, shared.car.options.mr()) {
                 for w in 0..W {
                     fields[w] = mr.field(held[w]);
                     (coefficient[w], mr_held[w]) = mr.force_terms(
@@ -522,7 +522,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                     }
                 },
             );
-            if let (true, Some(mr)) = (MR, &shared.car.options.mr) {
+            if let (true, Some(mr)) = (MR, shared.car.options.mr()) {
                 for w in 0..W {
                     let stroke_end =
                         Vehicle::wheel_kinematics_of(&self.vehicle, &self.state, w).stroke;

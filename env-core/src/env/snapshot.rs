@@ -41,7 +41,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                 for k in 0..W {
                     w.f64(chunk.coefficient[k].lane(lane));
                 }
-                if self.shared.car.options.mr.is_some() {
+                if self.shared.car.options.mr().is_some() {
                     // The MR damper's hysteresis (only then: the other dampers' bytes are as
                     // they always were).
                     for k in 0..W {
@@ -115,7 +115,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                 for k in 0..W {
                     chunk.coefficient[k].set_lane(lane, r.f64()?);
                 }
-                if shared.car.options.mr.is_some() {
+                if shared.car.options.mr().is_some() {
                     for k in 0..W {
                         chunk.mr.hysteresis[k].set_lane(lane, r.f64()?);
                         chunk.mr.internal_displacement[k].set_lane(lane, r.f64()?);

@@ -1,4 +1,5 @@
-//! The semi-active damper: bounds on the damping coefficient and an optional first-order lag.
+//! The semi-active damper: its force model ([`DamperModel`]), bounds on the damping coefficient
+//! and an optional first-order lag.
 //!
 //! A real damper saturates: commands outside [c_min, c_max] are clipped. With a time constant
 //! `tau` > 0 the coefficient follows the command as dc/dt = (c_cmd - c)/tau (the thesis cites MR
@@ -6,8 +7,76 @@
 //! dt the command is held; the lag is integrated exactly, and the force uses the mean
 //! coefficient over the step, so the coefficient is still one constant per step.
 
+use super::MrDamper;
 use crate::error::{Error, Result};
 use crate::real::Real;
+
+/// The damper (`damper_model`): what was asked for, read back as asked.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum DamperModel {
+    /// The thesis' linear damper: F = c V_rel (eqs 2.4-2.6, 2.17-2.22).
+    Linear,
+    /// The commanded coefficient `c` acts in rebound (extension, V_rel > 0) and
+    /// `compression_ratio * c` in compression, as real dampers are built.
+    Asymmetric {
+        /// The compression coefficient over the rebound one, in (0, 10].
+        compression_ratio: f64,
+    },
+    /// The magnetorheological damper (see [`MrDamper`]): the command is its voltage (V), and
+    /// the force is the model's.
+    Mr(MrDamper),
+}
+
+impl DamperModel {
+    /// The model's name in the API: "linear", "asymmetric" or "mr".
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Linear => "linear",
+            Self::Asymmetric { .. } => "asymmetric",
+            Self::Mr(_) => "mr",
+        }
+    }
+
+    /// The compression coefficient over the rebound one: 1 except for the asymmetric damper.
+    #[inline(always)]
+    pub fn compression_ratio(&self) -> f64 {
+        match self {
+            Self::Asymmetric { compression_ratio } => *compression_ratio,
+            _ => 1.0,
+        }
+    }
+
+    /// The MR damper, if it is one.
+    #[inline(always)]
+    pub fn mr(&self) -> Option<&MrDamper> {
+        match self {
+            Self::Mr(mr) => Some(mr),
+            _ => None,
+        }
+    }
+
+    /// The MR damper's force scale (None for the other dampers).
+    pub fn mr_force_scale(&self) -> Option<f64> {
+        self.mr().map(|mr| mr.force_scale)
+    }
+
+    /// Check the model's constants.
+    pub fn validate(&self) -> Result<()> {
+        if let Self::Asymmetric { compression_ratio } = *self
+            && !(compression_ratio.is_finite()
+                && compression_ratio > 0.0
+                && compression_ratio <= 10.0)
+        {
+            return Err(Error::invalid(
+                "compression_ratio",
+                format!(
+                    "must be in (0, 10] (compression over rebound coefficient), got {compression_ratio}"
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
 
 /// Per-damper bounds and the discretised lag of a model with `W` dampers.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -90,6 +159,44 @@ impl<const W: usize> Damper<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::keywords::damper_model;
+
+    /// The damper reads back as it was asked for: an asymmetric damper of ratio 1 stays
+    /// asymmetric, the MR damper keeps its scale, and a keyword of another model is refused
+    /// by name.
+    #[test]
+    fn the_damper_model_reads_back_what_was_asked() {
+        let asked = damper_model("asymmetric", Some(1.0), None).unwrap();
+        assert_eq!(
+            asked,
+            DamperModel::Asymmetric {
+                compression_ratio: 1.0
+            }
+        );
+        assert_eq!(
+            (asked.name(), asked.compression_ratio()),
+            ("asymmetric", 1.0)
+        );
+        let default = damper_model("asymmetric", None, None).unwrap();
+        assert_eq!(default.compression_ratio(), 0.5);
+        let mr = damper_model("mr", None, Some(0.5)).unwrap();
+        assert_eq!(
+            (mr.name(), mr.mr_force_scale(), mr.compression_ratio()),
+            ("mr", Some(0.5), 1.0)
+        );
+        let linear = damper_model("linear", None, None).unwrap();
+        assert_eq!((linear.name(), linear.mr_force_scale()), ("linear", None));
+        let refused = |name, ratio, scale| damper_model(name, ratio, scale).unwrap_err().name;
+        assert_eq!(refused("linear", Some(0.5), None), "compression_ratio");
+        assert_eq!(refused("mr", Some(0.5), None), "compression_ratio");
+        assert_eq!(refused("asymmetric", None, Some(1.0)), "mr_force_scale");
+        assert_eq!(refused("asymmetric", Some(0.0), None), "compression_ratio");
+        assert_eq!(
+            refused("asymmetric", Some(f64::NAN), None),
+            "compression_ratio"
+        );
+        assert_eq!(refused("viscous", None, None), "damper_model");
+    }
 
     #[test]
     fn ideal_damper_follows_clipped_command_at_once() {

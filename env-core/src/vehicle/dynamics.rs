@@ -13,7 +13,7 @@
 //! pitch term for the quarter car. The stroke (suspension deflection) is
 //! `mount - x2`, positive in extension.
 
-use super::{ModelKind, MrDamper, VehicleParams};
+use super::{DamperModel, ModelKind, MrDamper, VehicleParams};
 use crate::error::{Error, Result};
 use crate::real::Real;
 
@@ -33,13 +33,8 @@ pub struct ModelOptions {
     pub travel_limit: f64,
     /// Stiffness of the bump stop engaged beyond `travel_limit` (N/m); 0 disables it.
     pub bump_stop_stiffness: f64,
-    /// The damper's compression coefficient over its rebound one: the damping coefficient `c`
-    /// acts in rebound (extension, V_rel > 0) and `compression_ratio * c` in compression, as
-    /// real dampers are built (`damper_model="asymmetric"`); 1 for the thesis' linear damper.
-    pub compression_ratio: f64,
-    /// The magnetorheological damper (`damper_model="mr"`, see [`MrDamper`]) in place of the
-    /// linear one: the command is then its voltage (V), and the force is the model's.
-    pub mr: Option<MrDamper>,
+    /// The damper.
+    pub damper: DamperModel,
 }
 
 impl Default for ModelOptions {
@@ -48,28 +43,29 @@ impl Default for ModelOptions {
             tire_liftoff: true,
             travel_limit: 0.1,
             bump_stop_stiffness: 0.0,
-            compression_ratio: 1.0,
-            mr: None,
+            damper: DamperModel::Linear,
         }
     }
 }
 
 impl ModelOptions {
-    /// The damper model's name in the API: "linear", "asymmetric" or "mr".
-    pub fn damper_model(&self) -> &'static str {
-        if self.mr.is_some() {
-            "mr"
-        } else if self.compression_ratio != 1.0 {
-            "asymmetric"
-        } else {
-            "linear"
-        }
+    /// The damper's compression coefficient over its rebound one (1 but for the asymmetric
+    /// damper; see [`DamperModel::Asymmetric`]).
+    #[inline(always)]
+    pub fn compression_ratio(&self) -> f64 {
+        self.damper.compression_ratio()
+    }
+
+    /// The MR damper, if the damper is one.
+    #[inline(always)]
+    pub fn mr(&self) -> Option<&MrDamper> {
+        self.damper.mr()
     }
 
     /// The range of damper `w`'s command on a vehicle with `params`: [c_min, c_max] (N*s/m),
     /// or [0, voltage_max] (V) for the MR damper.
     pub fn command_range(&self, params: &VehicleParams, w: usize) -> (f64, f64) {
-        match &self.mr {
+        match self.mr() {
             Some(mr) => (0.0, mr.voltage_max),
             None => {
                 let axle = params.axle_of_wheel(w);
@@ -103,24 +99,7 @@ impl ModelOptions {
                 ),
             ));
         }
-        if !(self.compression_ratio.is_finite()
-            && self.compression_ratio > 0.0
-            && self.compression_ratio <= 10.0)
-        {
-            return Err(Error::invalid(
-                "compression_ratio",
-                format!(
-                    "must be in (0, 10] (compression over rebound coefficient), got {}",
-                    self.compression_ratio
-                ),
-            ));
-        }
-        if self.mr.is_some() && self.compression_ratio != 1.0 {
-            return Err(Error::invalid(
-                "compression_ratio",
-                "applies to damper_model=\"asymmetric\" only, not to the MR damper",
-            ));
-        }
+        self.damper.validate()?;
         if self.bump_stop_stiffness > 0.0 && !self.travel_limit.is_finite() {
             return Err(Error::invalid(
                 "travel_limit",
@@ -504,7 +483,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     /// * c` in compression (V_rel < 0; at V_rel = 0 the force is zero either way).
     #[inline(always)]
     pub fn damping_in_effect<T: Real>(&self, c: T, stroke_velocity: T) -> T {
-        let ratio = self.options.compression_ratio;
+        let ratio = self.options.compression_ratio();
         if ratio == 1.0 {
             c
         } else {
@@ -519,7 +498,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     #[inline(always)]
     pub fn asymmetric_damper_force<T: Real>(&self, c: T, v: T) -> T {
         let zero = T::splat(0.0);
-        c * (v.max(zero) + v.min(zero) * self.options.compression_ratio)
+        c * (v.max(zero) + v.min(zero) * self.options.compression_ratio())
     }
 
     /// The command that makes a damper act with coefficient `c` (N*s/m) at stroke velocity
@@ -528,10 +507,10 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     /// damper the voltage (V) of [`MrDamper::voltage_for`].
     #[inline(always)]
     pub fn command_for(&self, c: f64, stroke_velocity: f64) -> f64 {
-        if let Some(mr) = &self.options.mr {
+        if let Some(mr) = self.options.mr() {
             return mr.voltage_for(c, stroke_velocity);
         }
-        let ratio = self.options.compression_ratio;
+        let ratio = self.options.compression_ratio();
         if ratio != 1.0 && stroke_velocity < 0.0 {
             c / ratio
         } else {
@@ -558,7 +537,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     /// Whether the damper is asymmetric (`compression_ratio` != 1).
     #[inline(always)]
     pub fn is_asymmetric(&self) -> bool {
-        self.options.compression_ratio != 1.0
+        self.options.compression_ratio() != 1.0
     }
 
     /// Evaluate the equations of motion at state `s` with damping coefficients `c` (N*s/m) and
@@ -900,7 +879,9 @@ mod damper_model_tests {
         let p = VehicleParams::thesis_half();
         for ratio in [1.0, 0.5, 0.3] {
             let options = ModelOptions {
-                compression_ratio: ratio,
+                damper: DamperModel::Asymmetric {
+                    compression_ratio: ratio,
+                },
                 ..ModelOptions::default()
             };
             let car = HalfCar::new(&p, options).unwrap();
@@ -934,7 +915,9 @@ mod damper_model_tests {
             }
         }
         let bad = ModelOptions {
-            compression_ratio: 0.0,
+            damper: DamperModel::Asymmetric {
+                compression_ratio: 0.0,
+            },
             ..ModelOptions::default()
         };
         assert_eq!(bad.validate().unwrap_err().name, "compression_ratio");
@@ -1033,7 +1016,7 @@ impl<const W: usize, const S: usize> Vehicle<W, S> {
     pub fn max_stable_dt(&self) -> f64 {
         let mut c_min: [f64; W] = std::array::from_fn(|w| self.params.axle_of_wheel(w).c_min);
         let mut c_max: [f64; W] = std::array::from_fn(|w| self.params.axle_of_wheel(w).c_max);
-        if let Some(mr) = &self.options.mr {
+        if let Some(mr) = self.options.mr() {
             // The MR damper: after yield its viscous coefficient, before yield (where the
             // hysteresis is a stiff spring) about c0 + c1, which the integrator sees only a step
             // late (the hysteretic states are held over each step): its stiffest mode.

@@ -15,7 +15,7 @@ mod params;
 pub mod quarter_car;
 mod randomise;
 
-pub use damper::Damper;
+pub use damper::{Damper, DamperModel};
 #[cfg(test)]
 pub(crate) use dynamics::testing;
 pub use dynamics::{

@@ -94,6 +94,7 @@ ENV_FACTS = (
     "observation_mode",
     "reward_weights",
     "travel_limit",
+    "damper_model",
     "compression_ratio",
     "mr_force_scale",
     "control_dt",
@@ -524,18 +525,11 @@ class Policy:
             law_params = {}
         self._policy = _core.Policy(
             name,
-            self.model,
-            facts["params"],
-            list(self.observation_names),
-            self.normalize_actions,
+            {**facts, "observation_names": list(self.observation_names)},
             law_params,
             None if gain is None else gain.ravel().tolist(),
             None if filter_gain is None else filter_gain.ravel().tolist(),
             rust_gains,
-            float(facts["control_dt"]),
-            float(facts["physics_dt"]),
-            float(facts["compression_ratio"]),
-            facts["mr_force_scale"],
         )
 
     @property
