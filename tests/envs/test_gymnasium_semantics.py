@@ -11,6 +11,7 @@ from gymnasium.vector import AutoresetMode
 
 import suspension_gym
 from suspension_gym import HALF_CAR_ID, QUARTER_CAR_ID, _core, baselines, roads
+from suspension_gym.envs.facts import ENGINE_FACTS
 from suspension_gym.errors import UnexpectedKeywordError
 
 pytestmark = pytest.mark.gymnasium_compat
@@ -256,22 +257,17 @@ def test_get_attr_and_set_attr_follow_gymnasium():
     sync = gym.make_vec(HALF_CAR_ID, num_envs=3, vectorization_mode="sync", speed_kmh=70)
     native.reset(seed=1)
     sync.reset(seed=1)
-    for name in (
-        "params",
-        "reward_weights",
-        "observation_names",
-        "episode_steps",
-        "model",
-        "normalize_actions",
-        "observation_mode",
-        "travel_limit",
-        "control_dt",
-        "action_space",
-        "observation_space",
-    ):
+    # Every engine fact (declared once, envs.facts.ENGINE_FACTS) and the spaces, one per
+    # sub-environment, the same through the native env as through gymnasium's sync one.
+    for name in (*ENGINE_FACTS, "action_space", "observation_space"):
         a, b = native.get_attr(name), sync.get_attr(name)
         assert isinstance(a, tuple) and len(a) == 3, name
-        assert a == b, name
+        if name == "observation_layout":
+            a, b = [x.names for x in a], [x.names for x in b]
+        if name.endswith("_bounds"):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=name)
+        else:
+            assert a == b, name
     for x, y in zip(native.get_attr("state"), sync.get_attr("state")):
         np.testing.assert_array_equal(x, y)
     with pytest.raises(AttributeError, match="no attribute 'nope'"):

@@ -170,6 +170,15 @@ class EngineAttributes:
         return tuple(self.facts.parameter_names)
 
 
+#: The engine's facts an environment has as attributes: ``model`` and the properties of
+#: :class:`EngineAttributes` (but the gymnasium ``spec``), in their order. The vector env's
+#: ``get_attr``, the server's properties and the baselines read these names.
+ENGINE_FACTS: tuple[str, ...] = (
+    "model",
+    *(name for name, value in vars(EngineAttributes).items() if isinstance(value, property) and name != "spec"),
+)
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     """A Markdown table (Gymnasium's docstrings use them)."""
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]

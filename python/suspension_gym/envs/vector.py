@@ -24,35 +24,11 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from .. import _core
-from .facts import RENDER_MODES, EngineAttributes, check_options, check_render_mode, make_spaces
+from .facts import ENGINE_FACTS, RENDER_MODES, EngineAttributes, check_options, check_render_mode, make_spaces
 
 #: Attributes of the single environment that :meth:`SemiActiveVectorEnv.get_attr` reads for
 #: each sub-environment (the sub-environments share one configuration).
-SUB_ENV_ATTRIBUTES = (
-    "model",
-    "params",
-    "reward_weights",
-    "episode_steps",
-    "control_dt",
-    "physics_dt",
-    "normalize_actions",
-    "observation_mode",
-    "travel_limit",
-    "compression_ratio",
-    "damper_model",
-    "mr_force_scale",
-    "damping_bounds",
-    "command_bounds",
-    "observation_layout",
-    "observation_names",
-    "state_names",
-    "info_names",
-    "parameter_names",
-    "facts",
-    "render_mode",
-    "metadata",
-    "spec",
-)
+SUB_ENV_ATTRIBUTES = (*ENGINE_FACTS, "facts", "render_mode", "metadata", "spec")
 
 
 class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):

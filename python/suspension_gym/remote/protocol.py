@@ -7,6 +7,7 @@ from __future__ import annotations
 from google.rpc import error_details_pb2, status_pb2
 
 from .. import ENV_IDS as _MODEL_ENV_IDS
+from ..envs.facts import ENGINE_FACTS
 
 #: Loopback: the server is reachable from this machine only unless told otherwise.
 DEFAULT_HOST = "127.0.0.1"
@@ -53,30 +54,15 @@ RESET_SETTINGS = ("seed", "reset_mask")
 
 RESET_WORLD_SETTINGS = ("seed",)
 
-#: Attributes of the vector env served as read-only properties (those the env has).
 #: Properties that may be None (served as an empty array, read back as None).
 OPTIONAL_PROPERTIES = ("mr_force_scale",)
 
-PROPERTY_ATTRIBUTES = (
-    "model",
-    "episode_steps",
-    "control_dt",
-    "physics_dt",
-    "normalize_actions",
-    "observation_mode",
-    "travel_limit",
-    "compression_ratio",
-    "damper_model",
-    "mr_force_scale",
-    "damping_bounds",
-    "command_bounds",
-    "observation_names",
-    "state_names",
-    "info_names",
-    "params",
-    "reward_weights",
-    "num_threads",
-)
+#: Engine facts not served: the layout object (its names are ``observation_names``) and the
+#: names of the randomised parameters (the reset info carries their values).
+UNSERVED_FACTS = ("observation_layout", "parameter_names")
+
+#: Attributes of the vector env served as read-only properties (those the env has).
+PROPERTY_ATTRIBUTES = (*(name for name in ENGINE_FACTS if name not in UNSERVED_FACTS), "num_threads")
 
 #: The one property read at the time of the request: the physical state of every sub-environment.
 STATE_PROPERTY = "state"
