@@ -192,9 +192,8 @@ def test_an_env_without_normalised_actions_is_refused():
 @pytest.mark.parametrize("env_id", [HALF_CAR_ID, QUARTER_CAR_ID])
 def test_a_residual_agent_trains_loads_and_is_evaluated_through_its_law(env_id, tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
-    from test_train import TINY
-
     from suspension_gym import train
+    from tests.training.test_train import TINY
 
     out = tmp_path / "residual"
     argv = ["--env-id", env_id, "--out", str(out), *TINY, "--residual-law", "clipped_lqr", "--residual-scale", "0.3"]
