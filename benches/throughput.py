@@ -36,7 +36,7 @@ from collections.abc import Callable
 import gymnasium as gym
 import numpy as np
 
-from suspension_gym import ENV_IDS
+from suspension_gym import ENV_IDS, extras
 from suspension_gym.benchmark.robustness import SENSOR_NOISE, payload_ranges
 
 SIZES = (1, 16, 256, 1024, 4096)
@@ -59,7 +59,7 @@ NUMBA_MIN_SIZE = 256
 #: ... on this many threads.
 NUMBA_THREADS = 2
 #: What to do without numba.
-NUMBA_MISSING = "the numba loop competitor needs numba: pip install 'suspension-gym[bench]' (or pip install numba)"
+NUMBA_MISSING = f"the numba loop competitor needs numba: {extras.install_hint(['numba'])} (or pip install numba)"
 
 
 def _median_rate(run: Callable[[], float], repeats: int) -> float:
@@ -180,11 +180,7 @@ def realism_ratio(model: str, n: int, threads: int, seconds: float, repeats: int
 
 def numba_loop_available() -> bool:
     """Whether the numba competitor can run (numba importable)."""
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    return extras.is_installed("numba")
 
 
 def numba_loop_rate(loop, threads: int, seconds: float) -> float:

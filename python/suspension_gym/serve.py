@@ -2,8 +2,15 @@
 
 import sys
 
-from .remote import cli as _module
-from .remote.cli import *  # noqa: F403
+from .extras import MissingExtraError
+
+try:
+    from .remote import cli as _module
+except MissingExtraError as error:
+    if __name__ == "__main__":
+        sys.exit(f"python -m suspension_gym.serve: error: {error}")
+    raise
+from .remote.cli import *  # noqa: E402, F403
 
 if __name__ == "__main__":
     _module.main()

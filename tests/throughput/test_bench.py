@@ -68,7 +68,7 @@ def test_without_numba_the_report_says_how_to_install_it():
     results["numba"] = {}
     results["numba_note"] = bench.NUMBA_MISSING
     text = bench.report(results)
-    assert "numba loop |" not in text and "pip install 'suspension-gym[bench]'" in text
+    assert "numba loop |" not in text and 'pip install "suspension-gym[bench]"' in text
     assert results["targets_met"] is True
 
 

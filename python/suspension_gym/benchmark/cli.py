@@ -14,7 +14,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .. import ENV_IDS, data
+from .. import ENV_IDS, data, extras
 from ..policies import baselines
 from ..policies.agents import SHIPPED_AGENTS, AgentPolicy, find_shipped_agents, load_agent
 from . import robustness
@@ -223,6 +223,7 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 _add_agent(policies, agent, shipped)
 
+    plots, clip = _outputs_installed(not args.no_plots)
     start = time.time()
     print(f"benchmark: {len(policies)} policies x {len(suite.conditions())} conditions: {suite.describe()}", file=sys.stderr)
     results = run_suite(policies, suite, progress=lambda m: print(m, file=sys.stderr))
@@ -248,11 +249,30 @@ def main(argv: list[str] | None = None) -> int:
     if robustness_result is not None:
         print()
         print(robustness.format_table(robustness_result, markdown=False))
-    files = write_outputs(results, rows, out, plots=not args.no_plots, policies=policies, robustness_result=robustness_result)
+    files = write_outputs(results, rows, out, plots=plots, clip=clip, policies=policies, robustness_result=robustness_result)
     print(f"\n{time.time() - start:.0f} s; wrote:")
     for path in files:
         print(f"  {path}")
     return 0
+
+
+def _outputs_installed(plots: bool) -> tuple[bool, bool]:
+    """Whether to draw the plots and the bump clip, checked before the run: without their
+    optional dependencies the report has the tables only, and one warning says what to install."""
+    if not plots:
+        return False, False
+    absent = extras.missing("matplotlib", "adjustText")
+    if absent:
+        print(
+            f"benchmark: no plots or clip, tables only: {', '.join(absent)} not installed ({extras.install_hint(absent)})",
+            file=sys.stderr,
+        )
+        return False, False
+    absent = extras.missing("pygame", "moviepy")
+    if absent:
+        print(f"benchmark: no bump clip: {', '.join(absent)} not installed ({extras.install_hint(absent)})", file=sys.stderr)
+        return True, False
+    return True, True
 
 
 def _add_agent(policies: dict[str, Any], agent: AgentPolicy, path: str | pathlib.Path) -> None:

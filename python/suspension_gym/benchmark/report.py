@@ -273,13 +273,14 @@ def write_outputs(
     rows: list[dict[str, Any]],
     out: pathlib.Path,
     plots: bool = True,
+    clip: bool = True,
     thesis_table: bool = True,
     policies: dict[str, Any] | None = None,
     robustness_result: dict[str, Any] | None = None,
 ) -> list[pathlib.Path]:
     """Write the report, CSVs, the suite and the plots into `out`; return the files. With
-    `plots` and the run's `policies` (name -> what :func:`run_suite` evaluated), also the bump
-    clip (:func:`bump_clip`); with `robustness_result` (:func:`suspension_gym.benchmark.robustness.run`),
+    `plots`, `clip` and the run's `policies` (name -> what :func:`run_suite` evaluated), also the
+    bump clip (:func:`bump_clip`); with `robustness_result` (:func:`suspension_gym.benchmark.robustness.run`),
     its section and tables."""
     out.mkdir(parents=True, exist_ok=True)
     files = []
@@ -347,10 +348,11 @@ def write_outputs(
             files.append(path)
             text.append(f"![{path.stem}]({path.name})")
         text.append("")
-        clip = bump_clip(results, rows, policies, out / "bump_clip.mp4") if policies else None
-        if clip is not None:
-            files.append(clip)
-            text += [f"The first {CLIP_SECONDS:g} s of the {results['trace_condition']} episode: [{clip.name}]({clip.name}).", ""]
+        video = bump_clip(results, rows, policies, out / "bump_clip.mp4") if clip and policies else None
+        if video is not None:
+            files.append(video)
+            episode = f"The first {CLIP_SECONDS:g} s of the {results['trace_condition']} episode"
+            text += [f"{episode}: [{video.name}]({video.name}).", ""]
     if thesis_table and suite.env_id == HALF_CAR_ID:
         text += [
             "## The thesis' chapter 6 bump findings reproduced with `simulate()`",

@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from .. import extras
+
 #: Frame size (pixels).
 WIDTH, HEIGHT = 640, 320
 #: Pixels per metre of length.
@@ -45,11 +47,10 @@ _TEXT = (20, 20, 20)
 
 
 def _pygame() -> Any:
-    try:
-        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-        import pygame
-    except ImportError as error:  # pragma: no cover - exercised without the extra
-        raise ImportError("rendering needs pygame: pip install 'suspension-gym[render]'") from error
+    extras.require("rendering", "pygame")
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    import pygame
+
     return pygame
 
 
@@ -211,13 +212,11 @@ class SideView:
 def write_video(frames: list[np.ndarray], path: str | os.PathLike[str], fps: float) -> None:
     """Write `frames` (``uint8 (H, W, 3)`` each) as an MP4 video with moviepy (the ``render``
     extra), as gymnasium's ``RecordVideo`` does."""
+    extras.require("writing videos", "moviepy")
     try:
         from moviepy import ImageSequenceClip  # moviepy >= 2
     except ImportError:
-        try:
-            from moviepy.video.io.ImageSequenceClip import ImageSequenceClip  # moviepy 1
-        except ImportError as error:  # pragma: no cover - exercised without the extra
-            raise ImportError("writing videos needs moviepy: pip install 'suspension-gym[render]'") from error
+        from moviepy.video.io.ImageSequenceClip import ImageSequenceClip  # moviepy 1
     clip = ImageSequenceClip(list(frames), fps=fps)
     clip.write_videofile(str(path), logger=None)
     clip.close()

@@ -21,11 +21,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from .. import HALF_CAR_ID, __version__
+from .. import ENV_IDS, HALF_CAR_ID, __version__, extras
 from ..policies import baselines
 
 #: How to get minari when it is missing.
-MINARI_INSTALL_HINT = 'install the datasets extra: pip install "suspension-gym[datasets]"'
 #: Minari's per-episode reward statistics (what its DataCollector's EpisodeMetadataCallback
 #: stores), written for every episode here too.
 REWARD_STATISTICS = ("rewards_sum", "rewards_mean", "rewards_std", "rewards_max", "rewards_min")
@@ -43,10 +42,9 @@ DATASET_ID_PATTERN = re.compile(r"^(?:[-_\w][-_\w/]*[-_\w]+/)?[-_\w]+?-v\d+$")
 
 def import_minari() -> Any:
     """``minari``, or an ImportError that says how to install it."""
-    try:
-        import minari
-    except ImportError as error:
-        raise ImportError(f"minari is not installed ({error}); {MINARI_INSTALL_HINT}") from error
+    extras.require("Minari datasets", "minari")
+    import minari
+
     return minari
 
 
@@ -526,7 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("dataset_id", nargs="?", help="Minari dataset id, (namespace/)name-v<version>")
     parser.add_argument("--bench", action="store_true", help="run the throughput comparison instead")
     parser.add_argument("--policy", default="skyhook_on_off", choices=baselines.NAMES, help="baseline law")
-    parser.add_argument("--env-id", default=HALF_CAR_ID)
+    parser.add_argument("--env-id", default=HALF_CAR_ID, choices=tuple(ENV_IDS.values()), help="environment")
     parser.add_argument("--env-kwargs", type=json.loads, default={}, help="environment keywords as JSON")
     parser.add_argument("--episodes", type=int, default=100, help="episodes to collect")
     parser.add_argument("--num-envs", type=int, default=250, help="sub-environments of the native vector env")
@@ -543,6 +541,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    try:
+        extras.require("collecting Minari datasets", "minari")
+    except extras.MissingExtraError as error:
+        parser.error(str(error))
     if args.bench:
         result = bench(
             args.steps,

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import HALF_CAR_ID
+from .. import HALF_CAR_ID, extras
 
 #: The two ways RLlib vectorises the env in each env runner.
 VECTORIZE_MODES = ("vector_entry_point", "sync")
@@ -28,13 +28,9 @@ VECTORIZE_MODES = ("vector_entry_point", "sync")
 
 def import_ray() -> Any:
     """``ray``, or an ImportError that says how to install it."""
-    try:
-        import ray
-        from ray.rllib.algorithms.ppo import PPOConfig  # noqa: F401
-    except ImportError as error:
-        raise ImportError(
-            f'ray[rllib] is not installed ({error}); install the rllib extra: pip install "suspension-gym[rllib]"'
-        ) from error
+    extras.require("RLlib", "ray.rllib")
+    import ray
+
     return ray
 
 

@@ -13,7 +13,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .. import MODEL_NAMES, data
+from .. import MODEL_NAMES, data, extras
 from . import mlp, residual
 
 #: The shipped agents, directories of the package data's ``agents/``: the PPO agent trained from
@@ -43,16 +43,11 @@ OBSERVATION_MODES = ("sensors", "full")
 SB3_ALGORITHMS = ("PPO", "A2C", "SAC", "TD3")
 
 
-#: How to get stable-baselines3 when it is missing.
-SB3_INSTALL_HINT = 'install the train extra: pip install "suspension-gym[train]"'
-
-
 def import_sb3() -> Any:
-    """``stable_baselines3``, or an ImportError that says how to install it."""
-    try:
-        import stable_baselines3
-    except ImportError as error:
-        raise ImportError(f"stable-baselines3 is not installed ({error}); {SB3_INSTALL_HINT}") from error
+    """``stable_baselines3``, or a :class:`~suspension_gym.extras.MissingExtraError` naming the extra."""
+    extras.require("a trained agent", "stable_baselines3")
+    import stable_baselines3
+
     return stable_baselines3
 
 

@@ -24,6 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from .. import extras
 from ..benchmark.evaluation import run_episodes
 from ..policies import mlp, residual
 
@@ -35,10 +36,9 @@ EPSILON = 1e-8
 
 def import_cma() -> Any:
     """The ``cma`` package, or ImportError saying how to install it."""
-    try:
-        import cma
-    except ImportError as error:
-        raise ImportError('--algo cmaes needs the cma package: pip install "suspension-gym[train]"') from error
+    extras.require("--algo cmaes", "cma")
+    import cma
+
     return cma
 
 
