@@ -15,7 +15,7 @@ import pytest
 
 minari = pytest.importorskip("minari", reason="minari is in the datasets extra")
 
-from suspension_gym import HALF_CAR_ID, QUARTER_CAR_ID, baselines, benchmark, datasets  # noqa: E402
+from suspension_gym import ENV_IDS, HALF_CAR_ID, QUARTER_CAR_ID, baselines, benchmark, datasets  # noqa: E402
 
 #: Short episodes keep the tests quick.
 SHORT = {"max_episode_steps": 40, "road_class": "B", "speed_kmh": 80.0}
@@ -299,6 +299,15 @@ def test_the_command_line_collects_a_dataset(tmp_path, minari_root):
         timeout=300,
     )
     assert bad.returncode == 2 and "invalid `dataset_id`" in bad.stderr
+
+
+def test_the_command_line_takes_every_model(capsys):
+    for model, env_id in ENV_IDS.items():
+        argv = [f"suspension/{model}-v0", "--env-id", env_id, "--episodes", "2", "--num-envs", "2"]
+        assert datasets.main([*argv, "--env-kwargs", json.dumps(SHORT)]) == 0
+        assert "2 episodes, 80 steps" in capsys.readouterr().out
+        dataset = minari.load_dataset(f"suspension/{model}-v0")
+        assert dataset.recover_environment().unwrapped.model == model
 
 
 def test_the_throughput_comparison_runs_at_a_tiny_budget():

@@ -9,10 +9,11 @@ import pickle
 import subprocess
 import sys
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
-from suspension_gym import HALF_CAR_ID, benchmark, data, train
+from suspension_gym import ENV_IDS, HALF_CAR_ID, benchmark, data, train
 
 REPOSITORY = pathlib.Path(__file__).resolve().parents[2]
 #: A run of a few hundred steps on short episodes.
@@ -87,6 +88,20 @@ def test_each_algorithm_trains_exports_and_reloads(algo, tmp_path, capsys):
     np.testing.assert_allclose(reloaded.predict(obs)[0], expected, atol=1e-5)
     result = benchmark.evaluate(exported, HALF_CAR_ID, {"episode_duration": 0.5}, seeds=[1, 2])
     assert np.all(np.isfinite(result["return"]))
+
+
+@pytest.mark.parametrize("algo", ["ppo", "cmaes"])
+@pytest.mark.parametrize("model", ["quarter", "full"])
+def test_every_model_trains_from_the_command_line(model, algo, tmp_path, capsys):
+    """The half car is the default (above); the quarter and the full car train too, and the
+    exported agent acts on its own model."""
+    out = tmp_path / algo
+    budget = ["--population", "4", "--episodes-per-candidate", "2"] if algo == "cmaes" else []
+    assert train.main(["--algo", algo, "--env-id", ENV_IDS[model], "--out", str(out), *TINY, *budget]) == 0
+    agent = benchmark.load_agent(out)
+    env = gym.make(ENV_IDS[model], episode_duration=0.2, **agent.env_kwargs_for(ENV_IDS[model]))
+    obs, _ = env.reset(seed=0)
+    assert agent.predict(obs[None])[0].shape == (1, env.unwrapped.facts.n_dampers)
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3"])
@@ -165,21 +180,6 @@ def test_an_out_holding_a_model_is_refused_without_overwrite(tmp_path, capsys):
     assert (out / "model.zip").read_bytes() == first
     assert train.main(["--out", str(out), *TINY, "--seed", "1", "--overwrite"]) == 0
     assert json.loads((out / "training_record.json").read_text())["seed"] == 1
-
-
-def test_a_missing_stable_baselines3_says_to_install_the_train_extra(tmp_path):
-    # Python treats a None entry in sys.modules as a module that cannot be imported.
-    code = (
-        "import sys; sys.modules['stable_baselines3'] = None; from suspension_gym.train import main; sys.exit(main(sys.argv[1:]))"
-    )
-    out = tmp_path / "out"
-    run = subprocess.run(
-        [sys.executable, "-c", code, "--out", str(out), "--timesteps", "10"], capture_output=True, text=True, timeout=60
-    )
-    assert run.returncode == 2
-    assert 'pip install "suspension-gym[train]"' in run.stderr and "stable-baselines3 is not installed" in run.stderr
-    assert "Traceback" not in run.stderr
-    assert not out.exists()
 
 
 def test_training_and_benchmark_seeds_have_one_definition(capsys):

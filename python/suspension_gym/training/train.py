@@ -15,7 +15,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .. import HALF_CAR_ID, QUARTER_CAR_ID
+from .. import ENV_IDS, HALF_CAR_ID
 from ..benchmark.cli import HelpFormatter, positive_int
 from ..benchmark.suite import SEED_BASE
 from ..policies import baselines, mlp, residual
@@ -175,7 +175,7 @@ class _ZeroCorrection:
 def default_out(algo: str, env_id: str, root: pathlib.Path = pathlib.Path("runs")) -> pathlib.Path:
     """A new run directory ``runs/<algo>_<model>_<timestamp>`` (suffixed -2, -3, ... when one
     of that name exists), never an existing directory."""
-    model = {HALF_CAR_ID: "half", QUARTER_CAR_ID: "quarter"}[env_id]
+    model = next(name for name, known in ENV_IDS.items() if known == env_id)
     stem = f"{algo}_{model}_{time.strftime('%Y%m%d-%H%M%S')}"
     candidate, k = root / stem, 1
     while candidate.exists():
@@ -213,7 +213,7 @@ def _non_negative_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="suspension-gym-train", description=__doc__, formatter_class=HelpFormatter)
-    parser.add_argument("--env-id", default=HALF_CAR_ID, choices=(HALF_CAR_ID, QUARTER_CAR_ID), help="environment")
+    parser.add_argument("--env-id", default=HALF_CAR_ID, choices=tuple(ENV_IDS.values()), help="environment")
     parser.add_argument(
         "--env-kwarg",
         action="append",
