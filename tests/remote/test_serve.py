@@ -495,6 +495,78 @@ def test_protocols_own_dm_env_adaptor_client():
         near.close()
 
 
+def dm_env_agent_loop(env: dm_env.Environment, episodes: int, reset_each_episode: bool) -> list[tuple]:
+    """A dm_env agent loop written against the dm_env API alone (as acme's EnvironmentLoop):
+    per episode its return, its length and the discount of its LAST step. Each episode begins
+    with ``env.reset()``, or (``reset_each_episode=False``) with the step after LAST, which
+    dm_env says begins the next episode (FIRST)."""
+    action = {"action": np.full(env.action_spec()["action"].shape, 1500.0, dtype=np.float32)}
+    episodes_seen: list[tuple] = []
+    timestep = env.reset()
+    while len(episodes_seen) < episodes:
+        assert timestep.first()
+        episode_return, length = 0.0, 0
+        while True:
+            timestep = env.step(action)
+            assert not timestep.first()
+            episode_return += float(timestep.reward[0])
+            length += 1
+            if timestep.last():
+                break
+            assert length < 100, "the episode never ended with a LAST step"
+        episodes_seen.append((episode_return, length, float(timestep.discount[0]), timestep.observation["episode"]))
+        timestep = env.reset() if reset_each_episode else env.step(action)
+    return episodes_seen
+
+
+@pytest.mark.parametrize("reset_each_episode", [True, False], ids=["reset after LAST", "step after LAST"])
+def test_a_dm_env_agent_sees_every_episode_end_of_a_one_env_world(reset_each_episode):
+    """A world of one sub-environment follows dm_env's episodes: the truncating step is LAST with
+    discount 1, a terminating one LAST with discount 0, and the next episode begins with FIRST;
+    the loop's returns and lengths are the env's own episode metrics (and, stepping on after
+    LAST, the local env's episodes under its NextStep autoreset, bit for bit)."""
+    server = shared_server()
+    connection = remote.connect(server.address)
+    worlds = []
+    try:
+        world = dm_env_adaptor.create_world(
+            connection, {"env_id": QUARTER, "num_envs": 1, "num_threads": 1, "max_episode_steps": 5, "seed": 3}
+        )
+        worlds.append(world)
+        env = dm_env_adaptor.join_world(connection, world, {})
+        seen = dm_env_agent_loop(env, 3, reset_each_episode)
+        assert [(length, discount) for _, length, discount, _ in seen] == [(5, 1.0)] * 3
+        for episode_return, _, _, metrics in seen:
+            assert episode_return == pytest.approx(float(metrics["episode_return"][0]), rel=1e-12)
+            assert metrics["episode_length"].tolist() == [5]
+        if not reset_each_episode:
+            near = local_vec(QUARTER, 1, max_episode_steps=5)
+            near.reset(seed=3)
+            local_returns = []
+            while len(local_returns) < 3:
+                _, _, _, _, infos = near.step(np.full((1, 1), 1500.0, dtype=np.float32))
+                if infos:
+                    local_returns.append(float(infos["episode_return"][0]))
+            assert [episode_return for episode_return, *_ in seen] == pytest.approx(local_returns, rel=1e-12)
+            near.close()
+        env.close()
+        # A non-finite state terminates: LAST with discount 0, then FIRST.
+        world = dm_env_adaptor.create_world(
+            connection,
+            {"env_id": QUARTER, "num_envs": 1, "num_threads": 1, "road": "bump", "bump_height": 1e307, "bump_start": 0.0},
+        )
+        worlds.append(world)
+        env = dm_env_adaptor.join_world(connection, world, {})
+        seen = dm_env_agent_loop(env, 2, reset_each_episode)
+        assert [(length, discount) for _, length, discount, _ in seen] == [(1, 0.0)] * 2
+        assert [episode_return for episode_return, *_ in seen] == [-1000.0] * 2
+        env.close()
+    finally:
+        for world in worlds:
+            connection.send(dm_env_rpc_pb2.DestroyWorldRequest(world_name=world))
+        connection.close()
+
+
 def test_create_world_seed_and_reset_world_seed_name_the_roads():
     joined = JoinedConnection(seed=7)
     try:

@@ -176,6 +176,12 @@ class World:
         self.pending_reset: dict[str, Any] = first_reset
         #: Set by a ResetWorld from another connection: the agent's next step answers INTERRUPTED.
         self.interrupt_agent = False
+        #: A world of one sub-environment in NextStep mode follows dm_env's episodes: the step that
+        #: ends the episode answers TERMINATED (terminated) or INTERRUPTED (truncated), dm_env's
+        #: LAST, and the next step begins the next episode (FIRST) by the env's own autoreset.
+        self.episodic = self.num_envs == 1 and self.autoreset_mode == AutoresetMode.NEXT_STEP
+        #: Set when an episodic world answered its episode's end: the next step autoresets.
+        self.awaiting_autoreset = False
         self.last_obs: np.ndarray | None = None
         self.destroyed = False
         action_space = venv.single_action_space
@@ -705,6 +711,7 @@ class EnvironmentService(dm_env_rpc_pb2_grpc.EnvironmentServicer):
                     f"world {world.name!r} already has its agent (another connection joined it); a world takes one agent",
                 )
             world.agent = session
+            world.awaiting_autoreset = False
         session.world = world
         session.running = False
         response.specs.CopyFrom(world.specs)
@@ -743,12 +750,23 @@ class EnvironmentService(dm_env_rpc_pb2_grpc.EnvironmentServicer):
                     assert world.last_obs is not None  # set by the step or reset that began the sequence
                     return world.encode_step(dm_env_rpc_pb2.INTERRUPTED, requested, world.last_obs, zeros, flags, flags, {})
                 world.interrupt_agent = False
-                obs = world.begin_sequence()
+                if world.awaiting_autoreset:
+                    # The step after an episode's end: the env resets the sub-environment (the
+                    # action is ignored, as dm_env has it) and answers the next episode's first
+                    # observation, as gymnasium's NextStep autoreset does.
+                    world.awaiting_autoreset = False
+                    obs, rewards, terminated, truncated, infos = world.step(world.action_low)
+                else:
+                    obs, rewards, terminated, truncated, infos = world.begin_sequence(), zeros, flags, flags, {}
                 session.running = True
-                return world.encode_step(dm_env_rpc_pb2.RUNNING, requested, obs, zeros, flags, flags, {})
+                return world.encode_step(dm_env_rpc_pb2.RUNNING, requested, obs, rewards, terminated, truncated, infos)
             actions = world.decode_actions(request.actions)
             obs, rewards, terminated, truncated, infos = world.step(actions)
-            return world.encode_step(dm_env_rpc_pb2.RUNNING, requested, obs, rewards, terminated, truncated, infos)
+            state = dm_env_rpc_pb2.RUNNING
+            if world.episodic and (terminated[0] or truncated[0]):
+                state = dm_env_rpc_pb2.TERMINATED if terminated[0] else dm_env_rpc_pb2.INTERRUPTED
+                world.awaiting_autoreset, session.running = True, False
+            return world.encode_step(state, requested, obs, rewards, terminated, truncated, infos)
 
     def _reset(self, session: Session, request: dm_env_rpc_pb2.ResetRequest, response: dm_env_rpc_pb2.ResetResponse) -> None:
         world = session.world
@@ -773,9 +791,9 @@ class EnvironmentService(dm_env_rpc_pb2_grpc.EnvironmentServicer):
                 raise _invalid("invalid setting 'reset_mask': must select at least one sub-environment")
             args["reset_mask"] = mask
         with world.lock:
-            if args or session.running:
+            if args or session.running or world.awaiting_autoreset:
                 world.pending_reset = args
-            world.interrupt_agent = False
+            world.interrupt_agent = world.awaiting_autoreset = False
             session.running = False
         response.specs.CopyFrom(world.specs)
 
@@ -792,6 +810,7 @@ class EnvironmentService(dm_env_rpc_pb2_grpc.EnvironmentServicer):
             args["seed"] = _seed_setting(request.settings["seed"], world.num_envs)
         with world.lock:
             world.pending_reset = args
+            world.awaiting_autoreset = False
             if world.agent is session:
                 session.running = False
             elif world.agent is not None:
