@@ -6,8 +6,10 @@ from __future__ import annotations
 import json
 import pathlib
 import pickle
+import signal
 import subprocess
 import sys
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -102,6 +104,47 @@ def test_every_model_trains_from_the_command_line(model, algo, tmp_path, capsys)
     env = gym.make(ENV_IDS[model], episode_duration=0.2, **agent.env_kwargs_for(ENV_IDS[model]))
     obs, _ = env.reset(seed=0)
     assert agent.predict(obs[None])[0].shape == (1, env.unwrapped.facts.n_dampers)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_run_killed_with_sigkill_resumes_from_its_last_checkpoint_to_its_total(algo, tmp_path):
+    out = tmp_path / "run"
+    total = 6_000
+    argv = ["--algo", algo, *TINY, "--timesteps", str(total), "--checkpoint-every", "1000", "--eval-every", "1500"]
+    argv += ["--out", str(out)]
+    command = [sys.executable, "-m", "suspension_gym.train", *argv]
+    run = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    pointer = out / "checkpoint.json"
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and run.poll() is None:
+        if pointer.exists() and json.loads(pointer.read_text())["timesteps"] >= 2000:
+            break
+        time.sleep(0.05)
+    run.send_signal(signal.SIGKILL)
+    assert run.wait() == -signal.SIGKILL, "the run finished before it could be killed: give it more steps"
+    killed_at = json.loads(pointer.read_text())["timesteps"]
+    assert not (out / "training_record.json").exists()
+    assert train.main(["--resume", str(out)]) == 0
+    record = json.loads((out / "training_record.json").read_text())
+    assert total <= record["timesteps"] < total + 1000
+    assert [r["timesteps"] for r in record["resumed"]] == [killed_at]
+    assert record["command"][3:] == argv, "the record is the run's own command"
+    # The evaluations before the kill are kept, those after it added: one every 1500 steps.
+    assert [e["timesteps"] // 1500 for e in record["evaluations"]] == list(range(1, total // 1500 + 1))
+    assert not pointer.exists() and not list(out.glob("checkpoint-*")), "a finished run keeps no checkpoint"
+    agent = benchmark.load_agent(out)
+    assert agent.algorithm == algo.upper()
+    with pytest.raises(SystemExit):
+        train.main(["--resume", str(out)])  # finished
+
+
+def test_resume_refuses_other_arguments_and_a_directory_without_checkpoint(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--resume", str(tmp_path)])
+    assert exit_info.value.code == 2 and "has no checkpoint.json" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--resume", str(tmp_path), "--timesteps", "10"])
+    assert exit_info.value.code == 2 and "give no other (got --timesteps)" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3"])

@@ -20,7 +20,7 @@ from ..benchmark.cli import HelpFormatter, positive_int
 from ..benchmark.suite import SEED_BASE
 from ..policies import baselines, mlp, residual
 from ..policies.agents import import_sb3
-from . import cmaes
+from . import checkpoint, cmaes
 
 #: Training conditions: a random ISO class among A-D and a random speed in 40-100 km/h per
 #: episode, the ranges of the benchmark suite; actions normalised to [-1, 1] for SB3.
@@ -289,6 +289,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="directory for the artefacts (default: a new runs/<algo>_<model>_<timestamp> in the working directory)",
     )
     parser.add_argument("--overwrite", action="store_true", help="replace a model.zip already in --out")
+    parser.add_argument(
+        "--checkpoint-every",
+        type=_non_negative_int,
+        default=1_000_000,
+        help="PPO/SAC/TD3: timesteps between checkpoints in --out (model, normalisation statistics, replay buffer, "
+        "evaluations so far), each written whole before it replaces the last (0: none)",
+    )
+    parser.add_argument(
+        "--resume",
+        type=pathlib.Path,
+        metavar="DIR",
+        help="continue the run in DIR from its last checkpoint to its --timesteps, with its own arguments "
+        "(give no other but --no-progress); the episodes restart on new training seeds (default: none, a new run)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -296,6 +310,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    resumed: dict[str, Any] | None = None
+    if args.resume is not None:
+        args, resumed = _resumed_arguments(parser, args)
+        argv = resumed["argv"]
     try:
         env_kwargs = {**DEFAULT_ENV_KWARGS, **_parse_kwargs(args.env_kwarg)}
     except ValueError as error:
@@ -328,9 +346,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         out = args.out
         held = next((name for name in ("model.zip", "policy.npz") if (out / name).exists()), None)
-        if held is not None and not args.overwrite:
+        if held is not None and not args.overwrite and resumed is None:
             parser.error(f"argument --out: {out} already holds a {held}; give --overwrite to replace it, or another --out")
     if args.algo == "cmaes":
+        if resumed is not None:
+            parser.error("argument --resume: cmaes runs do not checkpoint (a generation takes seconds; rerun it)")
         return _train_cmaes(args, argv, env_kwargs, residual_spec, out, parser)
     try:
         sb3 = import_sb3()
@@ -356,8 +376,19 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(max(1, (os.cpu_count() or 2) - args.num_threads))
     sb3_env = SB3VecEnv(venv)
-    sb3_env.seed(args.seed)
-    env = VecNormalize(VecMonitor(sb3_env), norm_obs=True, norm_reward=True, gamma=args.gamma)
+    resumes = [] if resumed is None else resumed["resumes"]
+    if resumed is None:
+        sb3_env.seed(args.seed)
+        env = VecNormalize(VecMonitor(sb3_env), norm_obs=True, norm_reward=True, gamma=args.gamma)
+    else:
+        # New training seeds for the restarted episodes: the next block of n_envs (the first
+        # episodes' seeds stay below the evaluation seeds, as --seed's are checked to).
+        seed = args.seed + (len(resumes) + 1) * args.n_envs
+        if seed + args.n_envs > EVAL_SEED:
+            seed = args.seed
+        resumes = [*resumes, {"timesteps": resumed["timesteps"], "seed": seed}]
+        sb3_env.seed(seed)
+        env = VecNormalize.load(str(resumed["directory"] / "vecnormalize.pkl"), VecMonitor(sb3_env))
 
     try:
         import tensorboard  # noqa: F401
@@ -365,7 +396,12 @@ def main(argv: list[str] | None = None) -> int:
         tensorboard_log = str(out / "tensorboard")
     except ImportError:
         tensorboard_log = None
-    if args.algo == "ppo":
+    algorithm = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[args.algo]
+    if resumed is not None:
+        model = algorithm.load(resumed["directory"] / "model.zip", env=env, device="cpu", tensorboard_log=tensorboard_log)
+        if (resumed["directory"] / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(resumed["directory"] / "replay_buffer.pkl")
+    elif args.algo == "ppo":
         model = sb3.PPO(
             "MlpPolicy",
             env,
@@ -384,8 +420,7 @@ def main(argv: list[str] | None = None) -> int:
             verbose=0,
         )
     else:
-        algo = sb3.SAC if args.algo == "sac" else sb3.TD3
-        model = algo(
+        model = algorithm(
             "MlpPolicy",
             env,
             learning_starts=args.learning_starts,
@@ -402,8 +437,9 @@ def main(argv: list[str] | None = None) -> int:
             verbose=0,
         )
 
-    evaluations: list[dict[str, Any]] = []
+    evaluations: list[dict[str, Any]] = [] if resumed is None else resumed["evaluations"]
     best_dir = out / "best"
+    previous_wall = 0.0 if resumed is None else float(resumed["wall_time_s"])
 
     def save(directory: pathlib.Path) -> None:
         directory.mkdir(parents=True, exist_ok=True)
@@ -411,13 +447,42 @@ def main(argv: list[str] | None = None) -> int:
         env.save(str(directory / "vecnormalize.pkl"))
         export_policy(model, env, directory / "policy.npz", residual_spec)
 
+    def write_checkpoint(at: int, state: dict[str, Any]) -> None:
+        def fill(directory: pathlib.Path) -> None:
+            model.save(directory / "model.zip")
+            env.save(str(directory / "vecnormalize.pkl"))
+            if args.algo != "ppo":
+                model.save_replay_buffer(directory / "replay_buffer.pkl")
+
+        checkpoint.write(out, at, fill, state)
+
     class Evaluate(BaseCallback):
+        """The evaluations on validation seeds and the checkpoints, every so many timesteps."""
+
         def __init__(self) -> None:
             super().__init__()
-            self.next_at = args.eval_every
-            self.best = -np.inf
+            self.next_at = args.eval_every if resumed is None else resumed["next_eval"]
+            self.best = -np.inf if resumed is None else resumed["best"]
+            self.next_checkpoint = (args.checkpoint_every if resumed is None else resumed["next_checkpoint"]) or None
 
         def _on_step(self) -> bool:
+            self._evaluate()
+            if self.next_checkpoint is not None and self.num_timesteps >= self.next_checkpoint:
+                while self.next_checkpoint <= self.num_timesteps:
+                    self.next_checkpoint += args.checkpoint_every
+                state = {
+                    "argv": list(argv if argv is not None else sys.argv[1:]),
+                    "evaluations": evaluations,
+                    "best": self.best,
+                    "next_eval": self.next_at,
+                    "next_checkpoint": self.next_checkpoint,
+                    "wall_time_s": previous_wall + time.time() - start,
+                    "resumes": resumes,
+                }
+                write_checkpoint(int(self.num_timesteps), state)
+            return True
+
+        def _evaluate(self) -> None:
             if args.eval_every and self.num_timesteps >= self.next_at:
                 self.next_at += args.eval_every
                 result = {
@@ -429,7 +494,6 @@ def main(argv: list[str] | None = None) -> int:
                 if args.keep_best and result["mean_return"] > self.best:
                     self.best = result["mean_return"]
                     save(best_dir)
-            return True
 
     start = time.time()
     law_evaluation = None
@@ -438,8 +502,11 @@ def main(argv: list[str] | None = None) -> int:
         zero = _ZeroCorrection(int(np.prod(env.action_space.shape or (1,))))
         law_evaluation = evaluate_model(zero, env, args.env_id, env_kwargs, args.eval_episodes, residual_spec)
         print(f"the law alone: mean return {law_evaluation['mean_return']:.1f}", file=sys.stderr, flush=True)
-    model.learn(total_timesteps=args.timesteps, callback=Evaluate(), progress_bar=not args.no_progress)
-    wall = time.time() - start
+    remaining = args.timesteps - int(model.num_timesteps)
+    # SB3 adds total_timesteps to the steps done when reset_num_timesteps is False.
+    progress_bar = not args.no_progress
+    model.learn(total_timesteps=remaining, callback=Evaluate(), progress_bar=progress_bar, reset_num_timesteps=resumed is None)
+    wall = previous_wall + time.time() - start
     final = evaluate_model(model, env, args.env_id, env_kwargs, args.eval_episodes, residual_spec)
     selected = "last"
     if args.keep_best and evaluations and max(e["mean_return"] for e in evaluations) > final["mean_return"]:
@@ -492,14 +559,35 @@ def main(argv: list[str] | None = None) -> int:
         "residual": None if residual_spec is None else residual_spec.to_dict(),
         "law_evaluation": law_evaluation,
         "warnings": warnings,
+        "resumed": resumes,
     }
     (out / "training_record.json").write_text(json.dumps(record, indent=2) + "\n")
+    checkpoint.clear(out)
     print(
         f"wrote {out}/model.zip, vecnormalize.pkl, policy.npz, training_record.json "
         f"({record['timesteps']} steps, {gradient_updates} gradient updates in {wall:.0f} s; "
         f"final mean return {final['mean_return']:.1f})"
     )
     return 0
+
+
+def _resumed_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[argparse.Namespace, dict[str, Any]]:
+    """The arguments of the run `args.resume` continues (its own, stored in its checkpoint) and
+    what the checkpoint holds; usage errors for other arguments or a run without checkpoint."""
+    defaults = vars(parser.parse_args([]))
+    given = [k for k, v in vars(args).items() if k not in ("resume", "no_progress") and v != defaults[k]]
+    if given:
+        parser.error(f"argument --resume: the run keeps its own arguments; give no other (got --{given[0].replace('_', '-')})")
+    run = args.resume
+    if (run / "training_record.json").exists() and not (run / checkpoint.POINTER).exists():
+        parser.error(f"argument --resume: the run in {run} has finished (its training_record.json is written)")
+    try:
+        directory, state = checkpoint.latest(run)
+    except ValueError as error:
+        parser.error(f"argument --resume: {error}")
+    stored = [*state["argv"], "--out", str(run)]
+    resumed_args = parser.parse_args([*stored, "--no-progress"] if args.no_progress else stored)
+    return resumed_args, {**state, "directory": directory}
 
 
 def _versions(**extra: str) -> dict[str, str]:
