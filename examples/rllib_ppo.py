@@ -3,10 +3,10 @@
 Each env runner holds one native vector env (``gym_env_vectorize_mode="vector_entry_point"``)
 of ``--envs-per-runner`` sub-environments, stepped in one Rust call on one thread
 (``num_threads=1``: the env runners are the parallelism). The env's keywords travel in
-``env_config``. The env is named either as ``"suspension_gym:<id>"`` (gymnasium imports the
-package in every env runner, which registers the ids) or, with ``--register``, through
-``ray.tune.register_env`` with a creator that builds the native vector env when RLlib asks for
-``num_envs`` sub-environments.
+``env_config``. The env is named by its id (``import suspension_gym`` registers the ids with Ray
+Tune's registry, which makes them in every env runner) or, with ``--register``, through a
+``ray.tune.register_env`` of your own, with a creator that builds the native vector env when
+RLlib asks for ``num_envs`` sub-environments.
 
     python examples/rllib_ppo.py --iterations 50 --env-runners 2
     python examples/rllib_ppo.py --register                      # name the env by register_env
@@ -72,7 +72,7 @@ def build_config(args: argparse.Namespace) -> PPOConfig:
         env_config["max_episode_steps"] = args.episode_steps
     if args.vectorize == "vector_entry_point":
         env_config["num_threads"] = 1
-    env = REGISTERED_NAME if args.register else f"suspension_gym:{ENV_ID}"
+    env = REGISTERED_NAME if args.register else ENV_ID
     return (
         PPOConfig()
         .environment(env=env, env_config=env_config)

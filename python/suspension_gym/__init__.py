@@ -18,6 +18,7 @@ from gymnasium.envs.registration import register, registry
 
 from . import _core, errors, roads
 from ._core import __version__
+from .integrations import ray_registry as _ray_registry
 
 __all__ = [
     "simulate",
@@ -55,6 +56,8 @@ for _model, _id in ENV_IDS.items():
             entry_point=f"suspension_gym.envs:{_single}",
             vector_entry_point=f"suspension_gym.envs:{_vector}",
         )
+# RLlib's env runners make the ids too (Ray Tune's registry ships them; Ray is not imported here).
+_ray_registry.install(tuple(ENV_IDS.values()))
 
 
 def simulate(**kwargs: Any) -> dict[str, Any]:

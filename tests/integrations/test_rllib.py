@@ -35,7 +35,7 @@ def load_example():
     return module
 
 
-@pytest.mark.parametrize("register", [False, True], ids=["suspension_gym:id", "register_env"])
+@pytest.mark.parametrize("register", [False, True], ids=["bare id", "register_env"])
 def test_one_iteration_on_a_local_ray_with_two_env_runners_logs_the_envs_own_returns(register, tmp_path):
     episode_steps, envs_per_runner, batch = 50, 4, 800
     result = subprocess.run(
@@ -75,18 +75,22 @@ def test_one_iteration_on_a_local_ray_with_two_env_runners_logs_the_envs_own_ret
     assert summary["episode_return_max"] < 0
 
 
-@pytest.mark.parametrize("register", [False, True], ids=["suspension_gym:id", "register_env"])
-def test_both_ways_of_naming_the_env_give_each_env_runner_the_native_vector_env(register):
+@pytest.mark.parametrize("name", ["bare id", "module:id", "register_env"])
+def test_every_way_of_naming_the_env_gives_each_env_runner_the_native_vector_env(name):
     from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
     from ray.tune.registry import register_env
 
     example = load_example()
+    register = name == "register_env"
     if register:
         register_env(example.REGISTERED_NAME, example.make_suspension_env)
     args = example.build_parser().parse_args(
         ["--envs-per-runner", "3", "--episode-steps", "20", "--env-runners", "0"] + (["--register"] if register else [])
     )
-    runner = SingleAgentEnvRunner(config=example.build_config(args))
+    config = example.build_config(args)
+    if name == "module:id":
+        config = config.environment(env=f"suspension_gym:{example.ENV_ID}")
+    runner = SingleAgentEnvRunner(config=config)
     native = runner.env.unwrapped
     assert isinstance(native, SemiActiveVectorEnv) and native.num_envs == 3 and native.num_threads == 1
     assert native.normalize_actions and native.episode_steps == 20
