@@ -196,6 +196,11 @@ impl SingleEngine {
         (array(py, heights), travelled)
     }
 
+    /// Time (s) since this episode began, and the speed (m/s).
+    fn motion(&self) -> (f64, f64) {
+        self.engine.motion(0)
+    }
+
     /// Record every physics step from now on (False to stop).
     fn set_trace(&mut self, on: bool) -> PyResult<()> {
         self.engine.set_trace(on.then_some(0)).map_err(value_error)
@@ -299,6 +304,12 @@ impl VectorEngine {
         numpy::ndarray::Array2::from_shape_vec((n, width), values)
             .expect("n x width values")
             .into_pyarray(py)
+    }
+
+    /// Time (s) since sub-environment `index`'s episode began, and its speed (m/s).
+    fn motion(&self, index: usize) -> PyResult<(f64, f64)> {
+        check_index(&self.engine, index)?;
+        Ok(self.engine.motion(index))
     }
 
     /// Road heights (m) of sub-environment `index` at `offsets` (m) from its front wheel

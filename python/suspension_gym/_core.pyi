@@ -167,6 +167,8 @@ class SingleEngine:
     def road_around(self, offsets: list[float]) -> tuple[_F64, float]:
         """Road heights (m) at ``offsets`` (m) from the front wheel (positive ahead), and the
         distance (m) the front wheel has travelled this episode."""
+    def motion(self) -> tuple[float, float]:
+        """Time (s) since this episode began, and the speed (m/s)."""
     def set_trace(self, on: bool) -> None:
         """Record every physics step from now on (``False`` to stop)."""
     def take_trace(self) -> dict[str, _F64]:
@@ -203,6 +205,8 @@ class VectorEngine:
     def road_around(self, index: int, offsets: list[float]) -> tuple[_F64, float]:
         """Road heights (m) of sub-environment ``index`` at ``offsets`` (m) from its front
         wheel, and the distance (m) its front wheel has travelled this episode."""
+    def motion(self, index: int) -> tuple[float, float]:
+        """Time (s) since sub-environment ``index``'s episode began, and its speed (m/s)."""
     def reset(self, obs: _F32, seed: Any = None, mask: _Bool | None = None) -> None:
         """Reset the sub-environments of ``mask`` (all if None) into the rows of ``obs``
         (N x obs_dim); ``seed``: None, an int (sub-environment i gets seed + i) or one per

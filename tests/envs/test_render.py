@@ -54,6 +54,39 @@ def test_rgb_array_frames_and_the_body_moves_with_the_state(model):
     env.close()
 
 
+@pytest.mark.parametrize("model", sorted(ENV_IDS))
+def test_a_frame_reads_the_road_across_the_frame_the_dampers_the_time_and_the_speed(model):
+    """The ground fills the frame's width; each damper is labelled with its corner and its
+    damping; the header gives the time and the speed (it changes as time goes on); the full car
+    has a rear view of its roll large enough to read."""
+    env = gym.make(ENV_IDS[model], render_mode="rgb_array", speed_kmh=72.0)
+    env.reset(seed=0)
+    first = env.render()
+    ground = np.array(render._GROUND, dtype=np.uint8)
+    assert np.all(first[-1] == ground), "the ground spans the frame"
+    view = env.unwrapped._view
+    expected_corners = {"quarter": ["damper"], "half": ["front", "rear"]}.get(
+        model, ["front left", "front right", "rear left", "rear right"]
+    )
+    assert view.corner_labels == expected_corners
+    obs, *_ = env.step(env.action_space.high)
+    time_s, speed = env.unwrapped.motion()
+    assert time_s == pytest.approx(env.unwrapped.control_dt) and speed == pytest.approx(20.0)
+    damping = obs[view.damping_index]
+    c_min, c_max = env.unwrapped.damping_bounds
+    assert view._damping_text(damping, 0) == f"{c_min[0] + damping[0] * (c_max[0] - c_min[0]):,.0f} N*s/m"
+    later = env.render()
+    assert not np.array_equal(first[:22], later[:22]), "the header's time moves on"
+    if model == "full":
+        panel = np.all(later == np.array((232, 232, 226), dtype=np.uint8), axis=-1)
+        rows, columns = np.nonzero(panel)
+        assert rows.max() - rows.min() > 100 and columns.max() - columns.min() > 200, "a rear view to read"
+    mr = gym.make(ENV_IDS[model], render_mode="rgb_array", damper_model="mr")
+    mr.reset(seed=0)
+    mr.render()
+    assert mr.unwrapped._view._damping_text(np.array([0.25] * 4), 0) == "25 % of range"
+
+
 def test_without_a_render_mode_nothing_is_imported_or_drawn():
     code = (
         "import gymnasium as gym, sys, suspension_gym\n"

@@ -173,6 +173,8 @@ pub trait EnvEngine: Send + Sync + std::fmt::Debug {
     /// front wheel's position now (positive ahead of it, negative behind), and the distance (m)
     /// the front wheel has travelled since the episode began.
     fn road_around(&self, i: usize, offsets: &[f64]) -> (Vec<f64>, f64);
+    /// Time (s) since sub-environment `i`'s episode began, and its speed (m/s).
+    fn motion(&self, i: usize) -> (f64, f64);
     /// Physical state of sub-environment `i`.
     fn state(&self, i: usize) -> Vec<f64>;
     /// The vehicle parameters drawn for sub-environment `i`'s current episode, in the order of
@@ -285,6 +287,14 @@ impl<const W: usize, const S: usize> EnvEngine for Engine<W, S> {
             .map(|d| slot.road.height_at(0, front + d))
             .collect();
         (heights, travelled)
+    }
+
+    fn motion(&self, i: usize) -> (f64, f64) {
+        let slot = &self.chunks[i / LANES].slots[i % LANES];
+        (
+            slot.physics_steps as f64 * self.shared.physics_dt,
+            slot.speed,
+        )
     }
 
     fn state(&self, i: usize) -> Vec<f64> {

@@ -45,16 +45,15 @@ def bump_clip(
             kwargs.update(policy_env_kwargs(policy, suite.env_id))
         env: Any = gym.make(suite.env_id, disable_env_checker=True, **kwargs)
         actor = baselines.make(law, env, gains=gains) if isinstance(policy, str) else acting_in(policy, env)
-        view = render.SideView(
-            env.unwrapped.model, env.unwrapped.state_names, env.unwrapped.observation_names, env.unwrapped.params
-        )
+        view = render.SideView(env.unwrapped.facts)
         obs, _ = env.reset(seed=condition.seeds[0])
         every = max(1, round(1.0 / (CLIP_FPS * env.unwrapped.control_dt)))
         mine = []
         for step in range(round(CLIP_SECONDS / env.unwrapped.control_dt)):
             if step % every == 0:
                 heights, travelled = env.unwrapped.road_around(view.road_offsets())
-                view.draw(env.unwrapped.state, obs, heights, travelled, caption=name.removeprefix("agent:"))
+                motion = env.unwrapped.motion()
+                view.draw(env.unwrapped.state, obs, heights, travelled, motion, caption=name.removeprefix("agent:"))
                 mine.append(view.rgb_array())
             action, _ = actor.predict(obs)
             obs, _, terminated, truncated, _ = env.step(action)

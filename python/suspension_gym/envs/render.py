@@ -6,12 +6,13 @@ in a window at ``metadata["render_fps"]`` (the control rate) after every step. N
 physics: the frame is drawn from what the engine reports (the state, the damping in effect from
 the observation, the road heights under and around the car from ``road_around``).
 
-What is drawn: the road profile from 3 m behind the rear wheel to 4 m ahead of the front wheel
-(the bump too, when there is one), each wheel on it, the body (pitching; the full car shows its
-left side, the side of the road profile drawn, with a rear view of its roll in the corner), and
-per wheel the spring and the damper, the damper coloured from blue (c_min) to red (c_max) by the
-damping in effect. Vertical motion and road heights are drawn ``VERTICAL_EXAGGERATION`` times
-larger than lengths (centimetres of motion on metres of car); roll in the rear view likewise.
+What is drawn: the road profile across the frame (the bump too, when there is one), each wheel
+on it, the body (pitching; the full car shows its left side, the side of the road profile drawn,
+and a rear view of its roll with the four dampers), per wheel the spring and the damper,
+coloured from blue (c_min) to red (c_max) by the damping in effect and labelled with its corner
+and that damping, and a header with the time, the speed and the direction of travel. Vertical
+motion and road heights are drawn ``VERTICAL_EXAGGERATION`` times larger than lengths
+(centimetres of motion on metres of car); roll in the rear view likewise.
 """
 
 from __future__ import annotations
@@ -29,9 +30,7 @@ WIDTH, HEIGHT = 640, 320
 PIXELS_PER_METRE = 70.0
 #: How many times larger vertical displacements are drawn than lengths.
 VERTICAL_EXAGGERATION = 3.0
-#: Road drawn behind the rear wheel and ahead of the front wheel (m).
-ROAD_BEHIND, ROAD_AHEAD = 3.0, 4.0
-#: Road samples drawn (one polyline).
+#: Road samples drawn (one polyline across the frame).
 ROAD_POINTS = 160
 #: Drawn sizes (m): wheel radius, body height, body overhang beyond the axles, static
 #: suspension length (mount to wheel centre), quarter-car body length.
@@ -60,16 +59,32 @@ def damper_colour(fraction: float) -> tuple[int, int, int]:
     return (int(40 + 200 * f), int(90 - 50 * f), int(220 - 190 * f))
 
 
-class SideView:
-    """Draws frames of one environment of model `model` ("quarter", "half", "full") whose state
-    and observation entries are named `state_names` and `observation_names`, with vehicle
-    parameters `params` (the environment's attributes of the same names)."""
+#: The corners' names as labels, by the suffix of the observation's damping entries.
+_CORNER_LABELS = {
+    "": "damper",
+    "_front": "front",
+    "_rear": "rear",
+    "_front_left": "front left",
+    "_front_right": "front right",
+    "_rear_left": "rear left",
+    "_rear_right": "rear right",
+}
 
-    def __init__(self, model: str, state_names: Any, observation_names: Any, params: dict[str, float]) -> None:
+
+class SideView:
+    """Draws frames of one environment from its facts (``env.unwrapped.facts``: the model, the
+    state's and the observation's entries, the vehicle parameters, the dampers' range)."""
+
+    def __init__(self, facts: Any) -> None:
         self.pygame = _pygame()
-        self.model = model
-        self.state_index = {name: k for k, name in enumerate(state_names)}
+        self.model = facts.model
+        params = dict(facts.params)
+        observation_names = facts.observation_layout.names
+        self.state_index = {name: k for k, name in enumerate(facts.state_names)}
         self.damping_index = [k for k, n in enumerate(observation_names) if n.startswith("damping")]
+        self.corner_labels = [_CORNER_LABELS[observation_names[k].removeprefix("damping")] for k in self.damping_index]
+        self.c_min, self.c_max = np.asarray(facts.c_min), np.asarray(facts.c_max)
+        self.mr = facts.damper_model == "mr"
         if self.model == "quarter":
             # One wheel at x = 0.
             self.drawn = [("x2", 0.0, 0)]
@@ -84,37 +99,48 @@ class SideView:
             self.rear_lever, self.front_lever = -b, a
         self.half_track = 0.5 * params.get("track_width_front", 0.0)
         self.surface = self.pygame.Surface((WIDTH, HEIGHT))
-        self.font: Any = None  # a pygame Font once the first label is drawn
+        self.font: Any = None  # pygame Fonts once the first label is drawn
+        self.small_font: Any = None
         self.window: Any = None
         self.clock: Any = None
 
     # --- geometry ------------------------------------------------------------------------
-    def _x(self, along: float) -> float:
-        """Screen x of a point `along` metres from the CG (forward positive)."""
+    def _x(self, along: Any) -> Any:
+        """Screen x of a point `along` metres from the CG (forward positive); also of an array."""
         return WIDTH * 0.45 + along * PIXELS_PER_METRE
 
-    def _y(self, height: float, base: float) -> float:
-        """Screen y of a vertical displacement `height` (m, exaggerated) above level `base` (m)."""
+    def _y(self, height: Any, base: float) -> Any:
+        """Screen y of a vertical displacement `height` (m, exaggerated) above level `base` (m);
+        also of an array."""
         return HEIGHT * 0.78 - (base + VERTICAL_EXAGGERATION * height) * PIXELS_PER_METRE
 
     def road_offsets(self) -> np.ndarray:
-        """The offsets from the front wheel (m) at which the road is drawn."""
-        return np.linspace(self.rear_lever - ROAD_BEHIND - self.front_lever, ROAD_AHEAD, ROAD_POINTS)
+        """The offsets from the front wheel (m) at which the road is drawn: the frame's width."""
+        left = -WIDTH * 0.45 / PIXELS_PER_METRE - self.front_lever
+        return np.linspace(left - 0.1, left + WIDTH / PIXELS_PER_METRE + 0.1, ROAD_POINTS)
 
     # --- drawing -------------------------------------------------------------------------
     def draw(
-        self, state: np.ndarray, observation: np.ndarray | None, road_heights: np.ndarray, travelled: float, caption: str = ""
+        self,
+        state: np.ndarray,
+        observation: np.ndarray | None,
+        road_heights: np.ndarray,
+        travelled: float,
+        motion: tuple[float, float] | None = None,
+        caption: str = "",
     ) -> Any:
         """Draw one frame on :attr:`surface` and return it: `state` (the env's ``state``), the
         damping in effect from `observation`, the road at :meth:`road_offsets` (`road_heights`,
-        from the env's ``road_around``) with the distance `travelled`; `caption` in the corner."""
+        from the env's ``road_around``) with the distance `travelled`, the time (s) and speed
+        (m/s) of `motion` (the env's ``motion``) in the header; `caption` before them."""
         pg, surf = self.pygame, self.surface
         surf.fill(_BACKGROUND)
         s = {name: float(state[k]) for name, k in self.state_index.items()}
         offsets = self.road_offsets()
         front = self.front_lever
         # The road, and the ground below it.
-        points = [(self._x(front + d), self._y(h, 0.0)) for d, h in zip(offsets, road_heights)]
+        # The screen formulas over the arrays at once (a Python loop took half the frame).
+        points = np.column_stack((self._x(front + offsets), self._y(np.asarray(road_heights), 0.0))).tolist()
         pg.draw.polygon(surf, _GROUND, points + [(points[-1][0], HEIGHT), (points[0][0], HEIGHT)])
         pg.draw.aalines(surf, _ROAD, False, points)
         # Distance markers every 2 m of road, so that the motion shows on a flat road too.
@@ -124,7 +150,7 @@ class SideView:
         damping = (
             np.asarray(observation, dtype=np.float64)[self.damping_index]
             if observation is not None and self.damping_index
-            else np.zeros(4)
+            else np.zeros(len(self.corner_labels))
         )
         heave, pitch = s["x1"], s.get("theta", 0.0)
         roll = s.get("phi", 0.0)
@@ -159,29 +185,72 @@ class SideView:
             pg.draw.rect(surf, damper_colour(fraction), pg.Rect(damper_x - 5, middle - 12, 10, 24))
             pg.draw.circle(surf, _WHEEL, (cx, cy), WHEEL_RADIUS * PIXELS_PER_METRE)
             pg.draw.circle(surf, (150, 150, 150), (cx, cy), 0.4 * WHEEL_RADIUS * PIXELS_PER_METRE)
+            self._text(self.corner_labels[damper], (damper_x + 9, middle - 14), small=True)
+            self._text(self._damping_text(damping, damper), (damper_x + 9, middle + 1), small=True)
         if self.model == "full":
-            self._rear_view(roll)
-        self._label(damping, caption)
+            self._rear_view(roll, damping)
+        self._header(motion, caption)
         return surf
 
-    def _rear_view(self, roll: float) -> None:
-        """A small rear view of the body's roll in the top-right corner."""
+    def _damping_text(self, damping: np.ndarray, damper: int) -> str:
+        """The damping in effect of `damper`: its coefficient (N*s/m), or for the MR damper its
+        share of the range (the coefficient depends on the stroke velocity)."""
+        if damper >= len(damping):
+            return ""
+        fraction = float(damping[damper])
+        if self.mr:
+            return f"{100 * fraction:.0f} % of range"
+        return f"{self.c_min[damper] + fraction * (self.c_max[damper] - self.c_min[damper]):,.0f} N*s/m"
+
+    def _rear_view(self, roll: float, damping: np.ndarray) -> None:
+        """The body seen from behind, rolled (left on the left), in the top-right panel, with
+        the roll angle and every damper's damping."""
         pg, surf = self.pygame, self.surface
-        cx, cy, half = WIDTH - 70, 45, 45
+        left, top, width, height = WIDTH - 252, 24, 244, 114
+        pg.draw.rect(surf, (232, 232, 226), pg.Rect(left, top, width, height))
+        pg.draw.rect(surf, _ROAD, pg.Rect(left, top, width, height), 1)
+        title = f"rear view: roll {np.degrees(roll):+.2f} deg (drawn x{VERTICAL_EXAGGERATION:g})"
+        self._text(title, (left + 6, top + 4), small=True)
+        cx, cy, half = left + width / 2, top + 40, 70
+        # The ground, and the level the body rolls about.
+        pg.draw.line(surf, _ROAD, (cx - half - 10, cy + 22), (cx + half + 10, cy + 22), 1)
+        pg.draw.line(surf, (170, 170, 170), (cx - half, cy), (cx + half, cy), 1)
         angle = VERTICAL_EXAGGERATION * roll
         # Positive roll raises the left side; seen from behind, the left is on the left.
         dx, dy = half * np.cos(angle), half * np.sin(angle)
-        pg.draw.line(surf, _BODY, (cx - dx, cy - dy), (cx + dx, cy + dy), 8)
-        pg.draw.line(surf, _ROAD, (cx - half, cy + 25), (cx + half, cy + 25), 1)
+        pg.draw.line(surf, _BODY, (cx - dx, cy - dy), (cx + dx, cy + dy), 10)
+        self._text("left", (left + 6, cy - 5), small=True)
+        self._text("right", (left + width - 32, cy - 5), small=True)
+        for k, label in enumerate(self.corner_labels):
+            x, y = left + 6 + (k % 2) * (width / 2), top + 72 + (k // 2) * 18
+            colour = damper_colour(float(damping[k])) if k < len(damping) else _TEXT
+            pg.draw.rect(surf, colour, pg.Rect(x, y, 6, 16))
+            self._text(label, (x + 9, y - 1), small=True)
+            self._text(self._damping_text(damping, k), (x + 9, y + 8), small=True)
 
-    def _label(self, damping: np.ndarray, caption: str = "") -> None:
+    def _header(self, motion: tuple[float, float] | None, caption: str) -> None:
+        """The model, the time, the speed and an arrow in the direction of travel."""
+        words = [caption] if caption else []
+        words.append(f"{self.model} car")
+        if motion is not None:
+            time_s, speed = motion
+            words += [f"t = {time_s:.2f} s", f"{3.6 * speed:.0f} km/h"]
+        text = "   ".join(words) + "   travelling"
+        right = self._text(text, (8, 6))
+        pg = self.pygame
+        y = 13
+        pg.draw.line(self.surface, _TEXT, (right + 6, y), (right + 34, y), 2)
+        pg.draw.polygon(self.surface, _TEXT, [(right + 40, y), (right + 32, y - 5), (right + 32, y + 5)])
+
+    def _text(self, text: str, at: tuple[float, float], small: bool = False) -> int:
+        """Draw `text` with its top-left corner `at`; the x where it ends."""
         if self.font is None:
             self.pygame.font.init()
-            self.font = self.pygame.font.Font(None, 18)
-        text = (
-            (f"{caption}   " if caption else "") + f"{self.model} car   damping: " + " ".join(f"{100 * d:.0f}%" for d in damping)
-        )
-        self.surface.blit(self.font.render(text, True, _TEXT), (8, 6))
+            self.font = self.pygame.font.Font(None, 20)
+            self.small_font = self.pygame.font.Font(None, 16)
+        rendered = (self.small_font if small else self.font).render(text, True, _TEXT)
+        self.surface.blit(rendered, at)
+        return int(at[0] + rendered.get_width())
 
     # --- output --------------------------------------------------------------------------
     def rgb_array(self) -> np.ndarray:

@@ -111,9 +111,9 @@ class SemiActiveSuspensionEnv(EngineAttributes, gym.Env):
         if self._view is None:
             from .render import SideView
 
-            self._view = SideView(self.model, self.state_names, self.observation_names, self.params)
+            self._view = SideView(self.facts)
         heights, travelled = self.road_around(self._view.road_offsets())
-        self._view.draw(self.state, self._last_obs, heights, travelled)
+        self._view.draw(self.state, self._last_obs, heights, travelled, self.motion())
         if self.render_mode == "rgb_array":
             return self._view.rgb_array()
         self._view.show(self.metadata["render_fps"])
@@ -134,6 +134,10 @@ class SemiActiveSuspensionEnv(EngineAttributes, gym.Env):
         """Road heights (m) at ``offsets`` (m) from the front wheel's position now (positive
         ahead), and the distance (m) the front wheel has travelled this episode."""
         return self._core.road_around([float(x) for x in np.ravel(offsets)])
+
+    def motion(self) -> tuple[float, float]:
+        """Time (s) since the episode began, and the speed (m/s)."""
+        return self._core.motion()
 
     def set_trace(self, on: bool = True) -> None:
         """Record every physics step from now on (``on=False`` to stop); see :meth:`take_trace`."""

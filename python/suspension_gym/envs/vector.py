@@ -110,6 +110,10 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
         (positive ahead), and the distance (m) its front wheel has travelled this episode."""
         return self._core.road_around(index, [float(x) for x in np.ravel(offsets)])
 
+    def motion(self, index: int) -> tuple[float, float]:
+        """Time (s) since sub-environment ``index``'s episode began, and its speed (m/s)."""
+        return self._core.motion(index)
+
     def set_trace(self, index: int | None) -> None:
         """Record sub-environment ``index`` at every physics step from now on (None to stop)."""
         self._core.set_trace(index)
@@ -198,12 +202,12 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
         if self._view is None:
             from .render import SideView
 
-            self._view = SideView(self.model, self.state_names, self.observation_names, self.params)
+            self._view = SideView(self.facts)
         offsets = self._view.road_offsets()
 
         def draw(index: int) -> None:
             heights, travelled = self.road_around(index, offsets)
-            self._view.draw(self.state(index), self._obs[index], heights, travelled)
+            self._view.draw(self.state(index), self._obs[index], heights, travelled, self.motion(index))
 
         if self.render_mode == "human":
             draw(0)
