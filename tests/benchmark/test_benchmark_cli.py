@@ -8,8 +8,10 @@ import csv
 import itertools
 import json
 import shutil
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -376,3 +378,34 @@ def test_bounds_cache_puts_the_bounds_where_it_is_told(tmp_path):
     assert not (out / "bounds").exists()
     rows = {r["policy"]: r for r in _summary(out)}
     assert rows["skyhook_on_off"]["gap_closed"] != ""
+
+
+def test_a_benchmark_killed_midway_reuses_its_finished_evaluations_and_writes_the_same_report(tmp_path):
+    """Killed with SIGKILL while evaluating and started again, the run reads back what it had
+    finished (the cache files are not written again) and writes what an uninterrupted run
+    writes: every table byte for byte, and the report but for the bound's measured CPU time
+    (which differs between any two runs)."""
+    argv = ["--quick", "--no-agent", "--no-plots", "--policies", "passive,skyhook_on_off,groundhook_on_off,clipped_lqg"]
+    command = [sys.executable, "-m", "suspension_gym.benchmark", *argv]
+    whole, resumed = tmp_path / "whole", tmp_path / "resumed"
+    subprocess.run([*command, "--out", str(whole)], check=True, capture_output=True, timeout=600)
+    run = subprocess.Popen([*command, "--out", str(resumed)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    cache = resumed / "evaluations"
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and run.poll() is None and len(list(cache.glob("*.pkl"))) < 6:
+        time.sleep(0.02)
+    run.send_signal(signal.SIGKILL)
+    assert run.wait() == -signal.SIGKILL, "the run finished before it could be killed"
+    finished = {path: path.stat().st_mtime_ns for path in cache.glob("*.pkl")}
+    assert 6 <= len(finished) < len(list((whole / "evaluations").glob("*.pkl")))
+    assert not (resumed / "report.md").exists()
+    subprocess.run([*command, "--out", str(resumed)], check=True, capture_output=True, timeout=600)
+    assert {path: path.stat().st_mtime_ns for path in finished} == finished, "finished evaluations are read back"
+    assert sorted(p.name for p in cache.glob("*.pkl")) == sorted(p.name for p in (whole / "evaluations").glob("*.pkl"))
+    for name in ("summary.csv", "episodes.csv", "suite.json", "gap_closed.csv", "bounds.csv", "robustness.csv"):
+        assert (resumed / name).read_bytes() == (whole / name).read_bytes(), name
+
+    def without_measured_cost(path):
+        return [line for line in path.read_text().splitlines() if not line.startswith("Cost: ")]
+
+    assert without_measured_cost(resumed / "report.md") == without_measured_cost(whole / "report.md")

@@ -133,6 +133,13 @@ def build_parser() -> argparse.ArgumentParser:
         "looked up in the recorded ones, the package data's, first)",
     )
     parser.add_argument(
+        "--evaluations-cache",
+        type=pathlib.Path,
+        default=None,
+        help="where finished evaluations are kept, so that a run killed midway and started again reruns only "
+        "the rest (default OUT/evaluations; keyed by the code, the policy, the conditions and the seeds)",
+    )
+    parser.add_argument(
         "--bounds-cache",
         type=pathlib.Path,
         default=None,
@@ -226,8 +233,9 @@ def main(argv: list[str] | None = None) -> int:
     plots, clip = _outputs_installed(not args.no_plots)
     start = time.time()
     print(f"benchmark: {len(policies)} policies x {len(suite.conditions())} conditions: {suite.describe()}", file=sys.stderr)
-    results = run_suite(policies, suite, progress=lambda m: print(m, file=sys.stderr))
     out = pathlib.Path(args.out)
+    evaluations = args.evaluations_cache if args.evaluations_cache is not None else out / "evaluations"
+    results = run_suite(policies, suite, progress=lambda m: print(m, file=sys.stderr), cache=evaluations)
     if not args.no_bound:
         cache = args.bounds_cache if args.bounds_cache is not None else out / "bounds"
         print(f"benchmark: clairvoyant bounds (cached in {cache}, looked up in the recorded ones first)", file=sys.stderr)
@@ -240,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{len(robustness.conditions(suite))} conditions",
             file=sys.stderr,
         )
-        robustness_result = robustness.run(chosen, suite, progress=lambda m: print(m, file=sys.stderr))
+        robustness_result = robustness.run(chosen, suite, progress=lambda m: print(m, file=sys.stderr), cache=evaluations)
     rows = summarise(results)
     if "gap_closed" in results:
         print(format_gap_table(rows, markdown=False))

@@ -1,14 +1,22 @@
 """Every policy evaluated by the same code on the native vector env: :func:`evaluate` (one policy,
-one configuration, given seeds) and :func:`run_suite` (policies over a suite)."""
+one configuration, given seeds) and :func:`run_suite` (policies over a suite), with a cache of
+finished evaluations so that a benchmark killed mid-run reruns only what it had not finished."""
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import json
+import os
+import pathlib
+import pickle
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from .. import _core, data
 from ..policies import baselines
 from ..policies.agents import AgentPolicy, acting_in
 from .suite import TUNED_SUFFIX, Suite
@@ -89,6 +97,70 @@ def evaluate(
     return result
 
 
+@functools.cache
+def code_fingerprint() -> str:
+    """A digest of the code that produces an evaluation: the extension (all the physics) and
+    the package's Python modules, so that a cache never outlives a change to either."""
+    digest = hashlib.sha256()
+    package = pathlib.Path(__file__).resolve().parent.parent
+    for path in [pathlib.Path(_core.__file__), *sorted(package.rglob("*.py"))]:
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _policy_identity(policy: Any) -> Any:
+    """What determines a policy's actions, for the cache key: a baseline's name (and the tuned
+    gains file's contents for a tuned one), an agent's files; None for anything else (not cached)."""
+    if isinstance(policy, str):
+        _, gains = law_and_gains(policy)
+        tuned = hashlib.sha256(data.tuned_gains_file().read_bytes()).hexdigest() if gains == "tuned" else None
+        return {"law": policy, "tuned_gains": tuned}
+    if isinstance(policy, AgentPolicy):
+        path = pathlib.Path(policy.path)
+        files = [path, path.parent / "vecnormalize.pkl", path.parent / "training_record.json"]
+        return {"agent": [hashlib.sha256(f.read_bytes()).hexdigest() for f in files if f.is_file()]}
+    return None
+
+
+def evaluate_cached(
+    cache: pathlib.Path | None,
+    policy: Any,
+    env_id: str,
+    env_kwargs: Mapping[str, Any],
+    seeds: Sequence[int],
+    trace: bool = False,
+    record_actions: bool = False,
+) -> dict[str, Any]:
+    """:func:`evaluate`, its result kept in `cache` (a directory; None: no cache) under a key of
+    everything that determines it (the policy, the environment, its keywords, the seeds, what is
+    recorded, the code's :func:`code_fingerprint`), written whole or not at all; a later call with the same key
+    reads it back instead of running the episodes again."""
+    identity = _policy_identity(policy) if cache is not None else None
+    if cache is None or identity is None:
+        return evaluate(policy, env_id, env_kwargs, seeds, trace=trace, record_actions=record_actions)
+    material = {
+        "code": code_fingerprint(),
+        "policy": identity,
+        "env_id": env_id,
+        "env_kwargs": dict(env_kwargs),
+        "seeds": [int(s) for s in seeds],
+        "trace": trace,
+        "record_actions": record_actions,
+    }
+    key = hashlib.sha256(json.dumps(material, sort_keys=True, default=str).encode()).hexdigest()[:32]
+    path = cache / f"{key}.pkl"
+    if path.is_file():
+        with open(path, "rb") as f:
+            return pickle.load(f)
+    result = evaluate(policy, env_id, env_kwargs, seeds, trace=trace, record_actions=record_actions)
+    cache.mkdir(parents=True, exist_ok=True)
+    partial = path.with_suffix(f".{os.getpid()}.partial")
+    with open(partial, "wb") as f:
+        pickle.dump(result, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(partial, path)
+    return result
+
+
 def run_episodes(
     venv: Any,
     obs: np.ndarray,
@@ -137,10 +209,15 @@ def default_trace_condition(suite: Suite) -> str | None:
 
 
 def run_suite(
-    policies: dict[str, Any], suite: Suite, progress: Callable[[str], None] | None = None, trace_condition: str | None = None
+    policies: dict[str, Any],
+    suite: Suite,
+    progress: Callable[[str], None] | None = None,
+    trace_condition: str | None = None,
+    cache: pathlib.Path | None = None,
 ) -> dict[str, Any]:
     """Evaluate every policy over every condition of the suite. The first episode of
-    `trace_condition` (default: :func:`default_trace_condition`) is recorded for the plots."""
+    `trace_condition` (default: :func:`default_trace_condition`) is recorded for the plots.
+    With `cache`, finished evaluations are kept there and reused (:func:`evaluate_cached`)."""
     conditions = suite.conditions()
     if trace_condition is None:
         trace_condition = default_trace_condition(suite)
@@ -156,7 +233,9 @@ def run_suite(
     for name, policy in policies.items():
         for condition in conditions:
             want_trace = condition.name == trace_condition
-            r = evaluate(policy, suite.env_id, condition.env_kwargs, condition.seeds, trace=want_trace, record_actions=True)
+            r = evaluate_cached(
+                cache, policy, suite.env_id, condition.env_kwargs, condition.seeds, trace=want_trace, record_actions=True
+            )
             if want_trace:
                 traces[name] = r.pop("trace")
             actions.setdefault(name, {})[condition.name] = {

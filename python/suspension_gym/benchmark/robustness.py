@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..policies import baselines
-from .evaluation import bootstrap_interval, evaluate, law_and_gains, policy_env_kwargs
+from .evaluation import bootstrap_interval, evaluate_cached, law_and_gains, policy_env_kwargs
 
 #: Measurement-noise standard deviations per sensor signal (the signal's unit): an accelerometer
 #: of 0.1 m/s^2 RMS noise, ride-height (stroke) sensors of 0.5 mm, and velocities (integrated or
@@ -172,8 +172,10 @@ def run(
     suite: Any,
     variants: Sequence[Variant] = VARIANTS,
     progress: Callable[[str], None] | None = None,
+    cache: pathlib.Path | None = None,
 ) -> dict[str, Any]:
-    """Evaluate every policy under every variant over :func:`conditions`. Returns ``{"rows":
+    """Evaluate every policy under every variant over :func:`conditions` (finished evaluations
+    kept in and reused from `cache`, see :func:`~suspension_gym.benchmark.evaluation.evaluate_cached`). Returns ``{"rows":
     [...], "episodes": [...], "conditions": [...], "variants": [...]}``: a row per policy and
     variant (mean return, its 95 % bootstrap interval over the seeds, the paired change against
     nominal), or with ``"refused"`` the reason the policy cannot run there (e.g. the clipped LQG
@@ -190,7 +192,7 @@ def run(
             refused = None
             for condition in chosen:
                 try:
-                    r = evaluate(policy, suite.env_id, {**condition.env_kwargs, **extra}, condition.seeds)
+                    r = evaluate_cached(cache, policy, suite.env_id, {**condition.env_kwargs, **extra}, condition.seeds)
                 except ValueError as error:
                     refused = str(error)
                     break
