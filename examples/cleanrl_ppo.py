@@ -12,6 +12,9 @@ The differences from CleanRL's script, all due to the env being one gymnasium ve
   truncated episode bootstraps from it (only terminations cut the return).
 
     python examples/cleanrl_ppo.py --total-timesteps 1000000
+
+PPO needs about 1 M steps to pass the passive damper (docs/training.md, "What a budget buys"):
+at 100 k it is still below it, as expected.
 """
 
 from __future__ import annotations
