@@ -5,8 +5,9 @@ of ``--envs-per-runner`` sub-environments, stepped in one Rust call on one threa
 (``num_threads=1``: the env runners are the parallelism). The env's keywords travel in
 ``env_config``. The env is named by its id (``import suspension_gym`` registers the ids with Ray
 Tune's registry, which makes them in every env runner) or, with ``--register``, through a
-``ray.tune.register_env`` of your own, with a creator that builds the native vector env when
-RLlib asks for ``num_envs`` sub-environments.
+``ray.tune.register_env`` of your own under another name, with the package's creator
+(``suspension_gym.integrations.ray_registry.make_env``: the native vector env when RLlib asks for
+``num_envs`` sub-environments).
 
     python examples/rllib_ppo.py --iterations 50 --env-runners 2
     python examples/rllib_ppo.py --register                      # name the env by register_env
@@ -22,33 +23,26 @@ Needs the ``rllib`` extra (``pip install "suspension-gym[rllib]"``).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import time
 
-import gymnasium as gym
 import ray
 from ray.rllib.algorithms.ppo import PPOConfig
 from ray.tune.registry import register_env
 
 import suspension_gym
+from suspension_gym.integrations import ray_registry
 
 ENV_ID = suspension_gym.HALF_CAR_ID
 #: The name under which --register registers the creator with Ray Tune.
 REGISTERED_NAME = "suspension-half-car"
 
 
-def make_suspension_env(config: dict) -> gym.Env | gym.vector.VectorEnv:
-    """Ray Tune env creator: the native vector env when RLlib passes ``num_envs`` (its
-    ``vector_entry_point`` path), else a single env; the other keys are the env's keywords."""
-    import suspension_gym  # noqa: F401  (registers the ids in the env runner's own process)
-
-    kwargs = dict(config)
-    num_envs = kwargs.pop("num_envs", None)
-    if num_envs is None:
-        kwargs.pop("num_threads", None)  # a vector-env keyword; a single env takes none
-        return gym.make(ENV_ID, **kwargs)
-    return gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+#: The env creator --register registers: the package's own (the native vector env when RLlib
+#: passes ``num_envs``, else a single env; the other keys of the env config are its keywords).
+make_suspension_env = functools.partial(ray_registry.make_env, ENV_ID)
 
 
 def log_env_episode_return(episode, env_runner, metrics_logger, **kwargs) -> None:
