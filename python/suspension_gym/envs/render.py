@@ -59,18 +59,6 @@ def damper_colour(fraction: float) -> tuple[int, int, int]:
     return (int(40 + 200 * f), int(90 - 50 * f), int(220 - 190 * f))
 
 
-#: The corners' names as labels, by the suffix of the observation's damping entries.
-_CORNER_LABELS = {
-    "": "damper",
-    "_front": "front",
-    "_rear": "rear",
-    "_front_left": "front left",
-    "_front_right": "front right",
-    "_rear_left": "rear left",
-    "_rear_right": "rear right",
-}
-
-
 class SideView:
     """Draws frames of one environment from its facts (``env.unwrapped.facts``: the model, the
     state's and the observation's entries, the vehicle parameters, the dampers' range)."""
@@ -82,7 +70,9 @@ class SideView:
         observation_names = facts.observation_layout.names
         self.state_index = {name: k for k, name in enumerate(facts.state_names)}
         self.damping_index = [k for k, n in enumerate(observation_names) if n.startswith("damping")]
-        self.corner_labels = [_CORNER_LABELS[observation_names[k].removeprefix("damping")] for k in self.damping_index]
+        # Each damper's corner from its entry's suffix ("damping_front_left": "front left").
+        suffixes = [observation_names[k].removeprefix("damping") for k in self.damping_index]
+        self.corner_labels = [suffix.removeprefix("_").replace("_", " ") or "damper" for suffix in suffixes]
         self.c_min, self.c_max = np.asarray(facts.c_min), np.asarray(facts.c_max)
         self.mr = facts.damper_model == "mr"
         if self.model == "quarter":
