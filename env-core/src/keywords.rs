@@ -305,6 +305,24 @@ pub const INTERFACE_KEYWORDS: &[Keyword] = &[
         "control steps between a measurement and the observation that shows it (the damping \
          entries are never delayed)",
     ),
+    keyword(
+        "preview_distance",
+        "0",
+        "road preview (m ahead of the front axle; 0: none): the observation ends with the road \
+         heights at preview_spacing, 2 preview_spacing, ... ahead, relative to the road under the \
+         front wheel, per track (preview_<k>; the full car preview_left_<k>, preview_right_<k>)",
+    ),
+    keyword(
+        "preview_spacing",
+        "0.25",
+        "distance between the preview samples (m)",
+    ),
+    keyword(
+        "preview_noise",
+        "0",
+        "standard deviation of the preview's Gaussian noise (m, per sample and step, seeded per \
+         episode as the sensor noise; the preview entries are delayed with observation_delay)",
+    ),
 ];
 /// Keywords the Python layer handles (listed here so that errors name every keyword).
 pub const PYTHON_ENV_KEYWORDS: &[Keyword] = &[

@@ -50,7 +50,7 @@ pub struct ObservationLayout {
     pub low: Vec<f64>,
     /// Highest values (inf if unbounded).
     pub high: Vec<f64>,
-    /// "sensor", "damping", "state" or "tyre_deflection".
+    /// "sensor", "damping", "state", "tyre_deflection" or "preview".
     pub kinds: Vec<&'static str>,
     /// The wheel each entry belongs to (front first), None for body states.
     pub corners: Vec<Option<usize>>,

@@ -56,7 +56,7 @@ class ObservationLayout:
         """Highest values (``inf`` if unbounded)."""
     @property
     def kinds(self) -> list[str]:
-        """``"sensor"``, ``"damping"``, ``"state"`` or ``"tyre_deflection"`` per entry."""
+        """``"sensor"``, ``"damping"``, ``"state"``, ``"tyre_deflection"`` or ``"preview"`` per entry."""
     @property
     def corners(self) -> list[int | None]:
         """The wheel each entry belongs to (front first), ``None`` for body states."""

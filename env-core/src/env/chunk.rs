@@ -184,6 +184,29 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 put(kin.wheel_displacement[w].0[lane] - road[w].0[lane]);
             }
         }
+        let preview = &shared.config.preview;
+        let samples = preview.samples();
+        if samples > 0 {
+            // The road ahead of the front axle, relative to the road under the front wheel, on
+            // each track: what a camera with an inertial reference estimates.
+            let slot = &self.slots[lane];
+            let front = slot.front_start + slot.travelled(shared.physics_dt);
+            let tracks = if Vehicle::<W, S>::HAS_ROLL { 2 } else { 1 };
+            // In blocks, walking along the profile instead of locating each sample afresh.
+            let mut block = [0.0f64; 64];
+            for track in 0..tracks {
+                let under = slot.road.height_at(track, front);
+                for first in (1..=samples).step_by(block.len()) {
+                    let heights = &mut block[..(samples + 1 - first).min(64)];
+                    let x0 = front + first as f64 * preview.spacing;
+                    slot.road
+                        .walk_track_into(track, x0, preview.spacing, heights);
+                    for height in heights.iter() {
+                        put(height - under);
+                    }
+                }
+            }
+        }
         if !row.iter().all(|v| v.is_finite()) {
             row.fill(0.0);
         }

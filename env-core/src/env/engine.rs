@@ -9,7 +9,6 @@ use super::slot::Slot;
 use super::spec::{AutoresetMode, EnvConfig, RoadChoice};
 use super::{L, LANES};
 use crate::error::{Error, Result};
-use crate::keywords::road_length_needed;
 use crate::metrics::{Accumulator, MetricConstants, WkFilter};
 use crate::random::rng_from_seed;
 use crate::real::Real;
@@ -66,14 +65,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
             physics_dt,
         )?;
         let generator = RoadGenerator::new(&config.road_spec())?;
-        generator.check_length(
-            road_length_needed(
-                &config.params,
-                config.speed_range.1,
-                config.episode_steps as f64 * config.control_dt,
-            ),
-            "episode_duration",
-        )?;
+        generator.check_length(config.road_length(config.speed_range.1), "episode_duration")?;
         let reference_gd_n0 = match &config.road {
             RoadChoice::Iso { psd, .. } => psd.gd_n0,
             _ => 0.0,

@@ -2,7 +2,72 @@
 //! observation spaces, the baseline policies, the documentation and the Python layer alike.
 
 use crate::error::{Error, Result};
-use crate::vehicle::ModelKind;
+use crate::vehicle::{BodyMotion, ModelKind};
+
+/// Longest preview accepted (m ahead of the front axle).
+pub const MAX_PREVIEW_DISTANCE: f64 = 100.0;
+/// Most preview samples accepted per track.
+pub const MAX_PREVIEW_SAMPLES: usize = 1000;
+
+/// Road preview: the road heights ahead of the front axle, as a camera with an inertial
+/// reference estimates them (`preview_distance`, `preview_spacing`; off at distance 0).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Preview {
+    /// How far ahead of the front axle the last sample is (m); 0: no preview.
+    pub distance: f64,
+    /// Distance between the samples (m): they are at `spacing`, `2 spacing`, ... ahead.
+    pub spacing: f64,
+}
+
+impl Default for Preview {
+    fn default() -> Self {
+        Self {
+            distance: 0.0,
+            spacing: 0.25,
+        }
+    }
+}
+
+impl Preview {
+    /// Samples per track: the multiples of the spacing up to the distance.
+    pub fn samples(&self) -> usize {
+        if self.distance <= 0.0 {
+            0
+        } else {
+            (self.distance / self.spacing + 1e-9).floor() as usize
+        }
+    }
+
+    /// Check the values, naming the keyword.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.distance.is_finite() && (0.0..=MAX_PREVIEW_DISTANCE).contains(&self.distance)) {
+            return Err(Error::invalid(
+                "preview_distance",
+                format!(
+                    "must be between 0 (no preview) and {MAX_PREVIEW_DISTANCE} m ahead of the front axle, got {}",
+                    self.distance
+                ),
+            ));
+        }
+        if !(self.spacing.is_finite() && self.spacing > 0.0) {
+            return Err(Error::invalid(
+                "preview_spacing",
+                format!("must be a distance > 0 (m), got {}", self.spacing),
+            ));
+        }
+        if self.distance > 0.0 && !(1..=MAX_PREVIEW_SAMPLES).contains(&self.samples()) {
+            return Err(Error::invalid(
+                "preview_spacing",
+                format!(
+                    "gives {} samples over preview_distance={} m: must give 1 to {MAX_PREVIEW_SAMPLES}",
+                    self.samples(),
+                    self.distance
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
 
 /// What the observation holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -69,6 +134,8 @@ pub enum EntryKind {
     State,
     /// A tyre deflection, wheel displacement - road height (`observation_mode="full"`).
     TyreDeflection,
+    /// A previewed road height ahead of the front axle ([`Preview`]).
+    Preview,
 }
 
 impl EntryKind {
@@ -79,6 +146,7 @@ impl EntryKind {
             Self::Damping => "damping",
             Self::State => "state",
             Self::TyreDeflection => "tyre_deflection",
+            Self::Preview => "preview",
         }
     }
 }
@@ -111,8 +179,9 @@ pub struct ObservationLayout {
 
 impl ObservationLayout {
     /// The layout of `model`'s observations in `mode`: per damper the [`SENSOR_SIGNALS`], then
-    /// each damper's normalised damping, then (full) the state and the tyre deflections.
-    pub fn of(model: ModelKind, mode: ObservationMode) -> Self {
+    /// each damper's normalised damping, then (full) the state and the tyre deflections, then
+    /// the `preview` samples of each track (the left one first).
+    pub fn of(model: ModelKind, mode: ObservationMode, preview: &Preview) -> Self {
         let shape = model.shape();
         let mut entries = Vec::new();
         let unbounded = |name: String, unit, kind, corner, description: String| ObservationEntry {
@@ -166,6 +235,26 @@ impl ObservationLayout {
                     EntryKind::TyreDeflection,
                     Some(w),
                     "tyre deflection: wheel displacement - road height".to_string(),
+                ));
+            }
+        }
+        let tracks: &[&str] = if shape.has(BodyMotion::Roll) {
+            &["_left", "_right"]
+        } else {
+            &[""]
+        };
+        for track in tracks {
+            for k in 1..=preview.samples() {
+                let ahead = k as f64 * preview.spacing;
+                entries.push(unbounded(
+                    format!("preview{track}_{k}"),
+                    "m",
+                    EntryKind::Preview,
+                    None,
+                    format!(
+                        "road height {ahead} m ahead of the front axle{}, relative to the road under the front wheel",
+                        if track.is_empty() { String::new() } else { format!(" on the {} track", &track[1..]) }
+                    ),
                 ));
             }
         }

@@ -47,6 +47,7 @@ fn group_of(layout: &ObservationLayout, index: usize) -> &'static str {
         EntryKind::Damping => "damping",
         EntryKind::State => "state",
         EntryKind::TyreDeflection => "tire_deflection",
+        EntryKind::Preview => "preview",
     }
 }
 

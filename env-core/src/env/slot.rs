@@ -3,7 +3,6 @@
 
 use super::shared::Shared;
 use super::spec::RoadChoice;
-use crate::keywords::road_length_needed;
 use crate::random::{EnvRng, next_u64, rng_from_seed, uniform_index, uniform_range};
 use crate::road::{RoadProfile, SynthScratch};
 
@@ -108,11 +107,7 @@ impl Slot {
         } else {
             1.0
         };
-        let length = road_length_needed(
-            &config.params,
-            slot.speed,
-            config.episode_steps as f64 * config.control_dt,
-        );
+        let length = config.road_length(slot.speed);
         shared
             .generator
             .realise_into(road_key, length, scratch, scale, &mut slot.road);

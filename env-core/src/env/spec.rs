@@ -2,7 +2,7 @@
 //! timing, the reward, the action and observation conventions) and its construction from the
 //! environment keywords ([`EnvConfig::from_keywords`], the tables in [`crate::keywords`]).
 
-use super::layout::{ObservationLayout, ObservationMode};
+use super::layout::{ObservationLayout, ObservationMode, Preview};
 use crate::error::{Error, Result};
 use crate::keywords::{
     EnvKind, Kwargs, MIN_STEP, PYTHON_ENV_KEYWORDS, TrackLayout, Value, env_keywords,
@@ -161,6 +161,8 @@ pub struct EnvConfig {
     pub autoreset: AutoresetMode,
     /// Measurement noise and delay of the observation (ideal by default).
     pub sensors: super::sensors::SensorOptions,
+    /// The road heights ahead in the observation (none by default).
+    pub preview: Preview,
     /// The vehicle parameters drawn at each reset (none by default: `params` every episode).
     pub param_ranges: ParamRanges,
 }
@@ -184,7 +186,7 @@ impl EnvConfig {
 
     /// The layout of the observation vector.
     pub fn observation_layout(&self) -> ObservationLayout {
-        ObservationLayout::of(self.params.model, self.observation_mode)
+        ObservationLayout::of(self.params.model, self.observation_mode, &self.preview)
     }
 
     /// Names of the observation entries, in order.
@@ -258,8 +260,16 @@ impl EnvConfig {
                 crate::error::require_positive("road_class_choices", *g)?;
             }
         }
+        self.preview.validate()?;
         self.sensors.noise_per_entry(&self.observation_layout())?;
         Ok(())
+    }
+
+    /// The road (m) an episode at `speed` (m/s) reads: the wheelbase, the distance travelled
+    /// and the preview beyond it.
+    pub fn road_length(&self, speed: f64) -> f64 {
+        let episode_time = self.episode_steps as f64 * self.control_dt;
+        road_length_needed(&self.params, speed, episode_time) + self.preview.distance
     }
 
     /// The road the episodes are drawn from.
@@ -329,15 +339,37 @@ impl EnvConfig {
         let timing = timing(&mut kw)?;
         let episode_time = timing.episode_steps as f64 * timing.control_dt;
         let road = road_choice(&mut kw, TrackLayout::of(&params))?;
+        let preview = Preview {
+            distance: kw.f64_or("preview_distance", Preview::default().distance)?,
+            spacing: kw.f64_or("preview_spacing", Preview::default().spacing)?,
+        };
+        preview.validate()?;
+        // The preview reads the road that far beyond the front wheel's last position.
         RoadGenerator::new(&road_spec_of(&road))?.check_length(
-            road_length_needed(&params, speed_range.1, episode_time),
+            road_length_needed(&params, speed_range.1, episode_time) + preview.distance,
             timing.length_keyword,
         )?;
         let reward_weights = reward_weights(&mut kw, model)?;
         let observation_mode = ObservationMode::parse(&kw.str_or("observation_mode", "sensors")?)?;
         let normalize_actions = kw.bool_or("normalize_actions", false)?;
+        let mut noise = kw.map("observation_noise")?;
+        if let Some(std) = kw.f64("preview_noise")? {
+            if preview.distance == 0.0 {
+                return Err(Error::invalid(
+                    "preview_noise",
+                    "applies to a preview: give preview_distance > 0 too",
+                ));
+            }
+            if noise.iter().any(|(name, _)| name == "preview") {
+                return Err(Error::invalid(
+                    "preview_noise",
+                    "give preview_noise or observation_noise['preview'], not both",
+                ));
+            }
+            noise.push(("preview".to_string(), std));
+        }
         let sensors = super::sensors::SensorOptions {
-            noise: kw.map("observation_noise")?,
+            noise,
             delay: match kw.i64("observation_delay")? {
                 None => 0,
                 Some(d) if d >= 0 => d as usize,
@@ -379,6 +411,7 @@ impl EnvConfig {
             normalize_actions,
             autoreset,
             sensors,
+            preview,
             param_ranges,
         };
         config.validate()?;

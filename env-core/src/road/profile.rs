@@ -129,6 +129,18 @@ impl SampledProfile {
         let advance = step * self.inv_dx;
         // Samples the walk moves across, plus a margin for rounding.
         let span = (frac + advance * out.len() as f64) as usize + 2;
+        if advance >= 1.0 && i + span < n {
+            // Samples further apart than the profile's (the preview): no wrap-around, each
+            // position straight from the first (no walk across the samples in between).
+            let window = &heights[i..=i + span];
+            for (k, height) in out.enumerate() {
+                let u = frac + k as f64 * advance;
+                let j = u as usize;
+                let (h0, h1) = (window[j], window[j + 1]);
+                *height = h0 + (u - j as f64) * (h1 - h0);
+            }
+            return;
+        }
         if advance < 1.0 && i + span < n {
             // The common case: no wrap-around, at most one sample per step.
             let window = &heights[i..=i + span];
@@ -220,6 +232,23 @@ impl RoadProfile {
                 }
             }
             Self::Sampled(tracks) => Self::track_of(tracks, track).height_at(x),
+        }
+    }
+
+    /// Heights (m) of track `track` at `x0 + k * step` (m, `step` >= 0 and less than the
+    /// period) into the successive slots of `out`: [`SampledProfile::walk_into`] on a sampled
+    /// road, [`Self::height_at`] at each position on the others.
+    #[inline]
+    pub fn walk_track_into(&self, track: usize, x0: f64, step: f64, out: &mut [f64]) {
+        match self {
+            Self::Sampled(tracks) => {
+                Self::track_of(tracks, track).walk_into(x0, step, out.iter_mut())
+            }
+            _ => {
+                for (k, height) in out.iter_mut().enumerate() {
+                    *height = self.height_at(track, x0 + k as f64 * step);
+                }
+            }
         }
     }
 

@@ -145,7 +145,7 @@ class EngineAttributes:
     @property
     def observation_layout(self) -> _core.ObservationLayout:
         """The observation's entries: ``names``, ``units``, ``low``, ``high``, ``kinds``
-        ("sensor", "damping", "state", "tyre_deflection"), ``corners``, ``descriptions``."""
+        ("sensor", "damping", "state", "tyre_deflection", "preview"), ``corners``, ``descriptions``."""
         return self.facts.observation_layout
 
     @property
