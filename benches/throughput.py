@@ -157,12 +157,24 @@ REALISM_TARGET = 0.70
 REALISM_DAMPERS = ("mr", "asymmetric")
 
 
+#: The road preview ``--preview`` measures (issue 29's: 15 m ahead at 0.25 m) ...
+PREVIEW_KWARGS: dict = {"preview_distance": 15.0, "preview_spacing": 0.25}
+#: ... and its target: at least this fraction of the default's rate.
+PREVIEW_TARGET = 0.60
+
+
 def realism_ratio(model: str, n: int, threads: int, seconds: float, repeats: int, damper_model: str = "mr") -> dict:
     """The native vector env's env-steps/s with the default physics and with every realism
     option on (:func:`realism_kwargs`), alternating repetition by repetition; the median of each
     and the median of the paired ratios."""
+    return option_ratio(model, n, threads, seconds, repeats, realism_kwargs(model, damper_model))
+
+
+def option_ratio(model: str, n: int, threads: int, seconds: float, repeats: int, kwargs: dict) -> dict:
+    """The native vector env's env-steps/s with the default keywords and with `kwargs`,
+    alternating repetition by repetition: the median of each (``"default"``, ``"realism"``) and
+    the median of the paired ratios."""
     env_id = ENV_IDS[model]
-    kwargs = realism_kwargs(model, damper_model)
     pairs = [
         (
             vector_env_rate(env_id, n, threads, seconds),
@@ -616,6 +628,12 @@ def main(argv: list[str] | None = None) -> int:
         "a delay of 2 steps, a randomised payload and tyre stiffness, and the MR damper, then the asymmetric one) "
         f"against the default, alternating; target >= {REALISM_TARGET:.0%}%",
     )
+    parser.add_argument(
+        "--preview",
+        action="store_true",
+        help="instead, the native vector env at N = 1024 on 2 threads with road preview (15 m ahead at 0.25 m) "
+        f"against the default, alternating; target >= {PREVIEW_TARGET:.0%}",
+    )
     args = parser.parse_args(argv)
     if args.profile and not profile_available():
         parser.error("--profile needs perf and addr2line, allowed to record (apt install linux-perf binutils)")
@@ -625,6 +643,16 @@ def main(argv: list[str] | None = None) -> int:
         repeats, seconds, sizes = 3, 0.2, (1, 16, 256, 1024)
     if args.sizes:
         sizes = args.sizes
+    if args.preview:
+        n = sizes[-1] if args.sizes else 1024
+        r = option_ratio(args.model, n, 2, seconds, repeats, PREVIEW_KWARGS)
+        verdict = "met" if r["ratio"] >= PREVIEW_TARGET else "NOT met"
+        print(
+            f"native vector env, {args.model} car, N = {n}, 2 threads: default {_fmt(r['default'])}, preview 15 m at "
+            f"0.25 m {_fmt(r['realism'])} env-steps/s; median paired ratio {r['ratio']:.2f} "
+            f"(target {PREVIEW_TARGET:.2f}: {verdict})"
+        )
+        return 0
     if args.realism:
         n = sizes[-1] if args.sizes else 1024
         for damper_model in REALISM_DAMPERS:

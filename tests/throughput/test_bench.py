@@ -202,3 +202,13 @@ def test_the_realism_comparison_runs_every_option_against_the_default(capsys):
             )
             assert env.get_attr("parameter_names")[0] == names
             env.close()
+
+
+def test_the_preview_comparison_runs_against_the_default(capsys):
+    """``python -m benches.throughput --preview``: road preview 15 m ahead at 0.25 m against the
+    default, paired; the verdict is printed, not asserted."""
+    result = bench.option_ratio("half", 16, 2, 0.02, 2, bench.PREVIEW_KWARGS)
+    assert len(result["pairs"]) == 2 and all(d > 0 and p > 0 for d, p in result["pairs"])
+    assert bench.main(["--preview", "--repeats", "1", "--seconds", "0.02", "--sizes", "16"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 1 and "N = 16, 2 threads" in out[0] and "preview 15 m at 0.25 m" in out[0] and "target 0.60" in out[0]
