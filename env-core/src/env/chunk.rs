@@ -192,8 +192,10 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
             let slot = &self.slots[lane];
             let front = slot.front_start + slot.travelled(shared.physics_dt);
             let tracks = if Vehicle::<W, S>::HAS_ROLL { 2 } else { 1 };
-            // In blocks, walking along the profile instead of locating each sample afresh.
+            // In blocks, walking along the profile instead of locating each sample afresh,
+            // written straight into the row (the entries end it).
             let mut block = [0.0f64; 64];
+            let mut at = k;
             for track in 0..tracks {
                 let under = slot.road.height_at(track, front);
                 for first in (1..=samples).step_by(block.len()) {
@@ -201,9 +203,11 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                     let x0 = front + first as f64 * preview.spacing;
                     slot.road
                         .walk_track_into(track, x0, preview.spacing, heights);
-                    for height in heights.iter() {
-                        put(height - under);
+                    let entries = &mut row[at..at + heights.len()];
+                    for (entry, height) in entries.iter_mut().zip(heights.iter()) {
+                        *entry = (height - under) as f32;
                     }
+                    at += heights.len();
                 }
             }
         }
