@@ -643,25 +643,21 @@ def main(argv: list[str] | None = None) -> int:
         repeats, seconds, sizes = 3, 0.2, (1, 16, 256, 1024)
     if args.sizes:
         sizes = args.sizes
-    if args.preview:
+    if args.preview or args.realism:
         n = sizes[-1] if args.sizes else 1024
-        r = option_ratio(args.model, n, 2, seconds, repeats, PREVIEW_KWARGS)
-        verdict = "met" if r["ratio"] >= PREVIEW_TARGET else "NOT met"
-        print(
-            f"native vector env, {args.model} car, N = {n}, 2 threads: default {_fmt(r['default'])}, preview 15 m at "
-            f"0.25 m {_fmt(r['realism'])} env-steps/s; median paired ratio {r['ratio']:.2f} "
-            f"(target {PREVIEW_TARGET:.2f}: {verdict})"
-        )
-        return 0
-    if args.realism:
-        n = sizes[-1] if args.sizes else 1024
-        for damper_model in REALISM_DAMPERS:
-            r = realism_ratio(args.model, n, 2, seconds, repeats, damper_model)
-            verdict = "met" if r["ratio"] >= REALISM_TARGET else "NOT met"
+        if args.preview:
+            comparisons = [("preview 15 m at 0.25 m", PREVIEW_KWARGS, PREVIEW_TARGET)]
+        else:
+            comparisons = [
+                (f"every realism option with the {damper} damper", realism_kwargs(args.model, damper), REALISM_TARGET)
+                for damper in REALISM_DAMPERS
+            ]
+        for label, kwargs, target in comparisons:
+            r = option_ratio(args.model, n, 2, seconds, repeats, kwargs)
+            verdict = "met" if r["ratio"] >= target else "NOT met"
             print(
-                f"native vector env, {args.model} car, N = {n}, 2 threads: default {_fmt(r['default'])}, every realism "
-                f"option with the {damper_model} damper {_fmt(r['realism'])} env-steps/s; median paired ratio "
-                f"{r['ratio']:.2f} (target {REALISM_TARGET:.2f}: {verdict})"
+                f"native vector env, {args.model} car, N = {n}, 2 threads: default {_fmt(r['default'])}, {label} "
+                f"{_fmt(r['realism'])} env-steps/s; median paired ratio {r['ratio']:.2f} (target {target:.2f}: {verdict})"
             )
         return 0
     try:
