@@ -846,6 +846,15 @@ pub fn controller_of(
         }
         return Ok(Controller::Law(Law::from_name(name, params)?));
     }
+    if name != "clipped_lqr" {
+        return Err(Error::invalid(
+            "controller",
+            format!(
+                "{name} keeps a state or reads the environment's observations beyond the car's state; \
+                 run it on an environment with suspension_gym.baselines.make({name:?}, env)"
+            ),
+        ));
+    }
     if !params.is_empty() {
         return Err(Error::invalid(
             "controller_params",

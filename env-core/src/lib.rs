@@ -24,7 +24,10 @@ mod simulate;
 pub mod vehicle;
 
 pub use control::lqg::{ClippedLqg, SensorModel, sensor_model_of, sensor_names};
-pub use control::lqr::{ClippedLqr, linear_model, linear_model_of, output_names};
+pub use control::lqr::{
+    ClippedLqr, ClippedPreviewLqr, linear_model, linear_model_of, output_names, road_input,
+    road_input_of,
+};
 pub use control::policy::{ObservationPolicy, PolicyLaw, PolicySetup, gain_names, law_constants};
 pub use control::{
     Controller, DamperConstants, DamperSignals, LAWS, Law, LawFamily, LawKind, LawNeeds,
@@ -34,8 +37,8 @@ pub use env::roofline::PhaseCount;
 pub use env::{
     AnyEngine, AutoresetMode, COUNT_INFO, ClairvoyantEpisode, Engine, EngineBuffers, EntryKind,
     EnvConfig, EnvEngine, EnvSettings, ForwardResult, LANES, NON_FINITE_PENALTY, ObservationEntry,
-    ObservationLayout, ObservationMode, RewardWeights, RoadChoice, RowWidths, SENSOR_SIGNALS,
-    Seeds, StepBuffers, TRACE_FIELDS, TRACE_WHEEL_FIELDS, new_engine,
+    ObservationLayout, ObservationMode, PreviewMpc, PreviewSight, RewardWeights, RoadChoice,
+    RowWidths, SENSOR_SIGNALS, Seeds, StepBuffers, TRACE_FIELDS, TRACE_WHEEL_FIELDS, new_engine,
 };
 pub use error::{Error, ErrorKind, Result};
 pub use integrate::{StageTime, rk4_step};

@@ -139,6 +139,13 @@ pub struct EnvFacts {
     pub mr_force_scale: Option<f64>,
     /// The damper's lag time constant (s).
     pub damper_tau: f64,
+    /// Forward speed range (m/s), drawn uniformly per episode: (low, high), equal for a fixed
+    /// speed.
+    pub speed_range: (f64, f64),
+    /// How far ahead of the front wheel the road is previewed (m); 0: no preview.
+    pub preview_distance: f64,
+    /// Distance between preview samples (m).
+    pub preview_spacing: f64,
     /// The vehicle parameters (SI units).
     pub params: Py<PyDict>,
     /// The reward weights.
@@ -185,6 +192,9 @@ impl EnvFacts {
             damper_model: config.options.damper.name(),
             mr_force_scale: config.options.damper.mr_force_scale(),
             damper_tau: config.damper_tau,
+            speed_range: config.speed_range,
+            preview_distance: config.preview.distance,
+            preview_spacing: config.preview.spacing,
             params: params_dict(py, p)?.unbind(),
             reward_weights: weights_dict(py, model, &config.reward_weights)?.unbind(),
         })
@@ -262,6 +272,7 @@ pub fn law_registry(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
                 match spec.needs {
                     LawNeeds::Sensors => "sensors",
                     LawNeeds::FullState => "full_state",
+                    LawNeeds::Preview => "preview",
                 },
             )?;
             d.set_item(

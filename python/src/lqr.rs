@@ -23,14 +23,7 @@ pub fn linear_model<'py>(
 )> {
     let kind = model_kind(model)?;
     let params = params_from(kind, None, params)?;
-    let to_numpy = |m: env_core::nalgebra::DMatrix<f64>| -> PyResult<Bound<'py, PyAny>> {
-        let (r, c) = m.shape();
-        let row_major: Vec<f64> = (0..r)
-            .flat_map(|i| (0..c).map(move |j| (i, j)))
-            .map(|(i, j)| m[(i, j)])
-            .collect();
-        Ok(array(py, row_major).reshape([r, c])?.into_any())
-    };
+    let to_numpy = |m| to_numpy(py, m);
     let (a, b, c, d) = env_core::linear_model_of(&params, travel_limit).map_err(value_error)?;
     Ok((
         to_numpy(a)?,
@@ -39,4 +32,29 @@ pub fn linear_model<'py>(
         to_numpy(d)?,
         env_core::output_names(kind),
     ))
+}
+
+/// The road's input matrix E (state length x wheels) of the design model: with x_dev the
+/// deviation from the static equilibrium on the road under the tyres,
+/// dx_dev/dt = A x_dev + B u + E dr/dt (see env_core::control::lqr::road_input).
+#[pyfunction]
+#[pyo3(signature = (model, params=None))]
+pub fn road_input<'py>(
+    py: Python<'py>,
+    model: &str,
+    params: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let kind = model_kind(model)?;
+    let params = params_from(kind, None, params)?;
+    to_numpy(py, env_core::road_input_of(&params).map_err(value_error)?)
+}
+
+/// A matrix as a numpy array of its shape.
+fn to_numpy(py: Python<'_>, m: env_core::nalgebra::DMatrix<f64>) -> PyResult<Bound<'_, PyAny>> {
+    let (r, c) = m.shape();
+    let row_major: Vec<f64> = (0..r)
+        .flat_map(|i| (0..c).map(move |j| (i, j)))
+        .map(|(i, j)| m[(i, j)])
+        .collect();
+    Ok(array(py, row_major).reshape([r, c])?.into_any())
 }

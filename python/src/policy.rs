@@ -6,7 +6,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use env_core::{ClippedLqg, ObservationPolicy, PolicyLaw, PolicySetup, Value};
+use env_core::{ClippedLqg, ClippedPreviewLqr, ObservationPolicy, PolicyLaw, PolicySetup, Value};
 
 use crate::convert::{array, model_kind, params_from, to_value, value_error};
 
@@ -108,9 +108,10 @@ fn read_flags(flags: Option<&Bound<'_, PyAny>>, rows: usize) -> PyResult<Option<
 #[pymethods]
 impl Policy {
     /// `Policy(controller, facts, controller_params=None, lqr_gain=None, filter_gain=None,
-    /// gains=None)`: `facts` is the environment's facts as a dict (`baselines.env_facts`).
+    /// gains=None, preview_gain=None)`: `facts` is the environment's facts as a dict
+    /// (`baselines.env_facts`).
     #[new]
-    #[pyo3(signature = (controller, facts, controller_params=None, lqr_gain=None, filter_gain=None, gains=None))]
+    #[pyo3(signature = (controller, facts, controller_params=None, lqr_gain=None, filter_gain=None, gains=None, preview_gain=None))]
     fn new(
         controller: &str,
         facts: &Bound<'_, PyDict>,
@@ -118,6 +119,7 @@ impl Policy {
         lqr_gain: Option<Vec<f64>>,
         filter_gain: Option<Vec<f64>>,
         gains: Option<&Bound<'_, PyAny>>,
+        preview_gain: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         let model: String = fact(facts, "model")?;
         let params: Option<Bound<'_, PyAny>> = fact(facts, "params")?;
@@ -138,7 +140,27 @@ impl Policy {
         let params = params_from(model, None, params.as_ref())?;
         let law_params = number_map("controller_params", controller_params)?;
         let gains = number_map("gains", gains)?;
-        let law = if controller == "clipped_lqg" {
+        if preview_gain.is_some() && controller != "clipped_preview_lqr" {
+            return Err(PyValueError::new_err(format!(
+                "invalid `preview_gain`: applies to controller=\"clipped_preview_lqr\" only, not {controller:?}"
+            )));
+        }
+        let law = if controller == "clipped_preview_lqr" {
+            if !law_params.is_empty() {
+                return Err(PyValueError::new_err(
+                    "invalid `controller_params`: clipped_preview_lqr takes its design through lqr_gain and preview_gain",
+                ));
+            }
+            let (Some(gain), Some(preview)) = (lqr_gain, preview_gain) else {
+                return Err(PyValueError::new_err(
+                    "invalid `preview_gain`: clipped_preview_lqr needs lqr_gain and preview_gain (suspension_gym.baselines.preview_lqr_design designs them)",
+                ));
+            };
+            PolicyLaw::PreviewLqr(
+                ClippedPreviewLqr::new(gain, preview, model.n_wheels(), model.state_len())
+                    .map_err(value_error)?,
+            )
+        } else if controller == "clipped_lqg" {
             if !law_params.is_empty() {
                 return Err(PyValueError::new_err(
                     "invalid `controller_params`: clipped_lqg takes its design through lqr_gain and filter_gain",

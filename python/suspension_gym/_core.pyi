@@ -25,6 +25,7 @@ __all__ = [
     "iso8608_profile",
     "class_gd_n0",
     "linear_model",
+    "road_input",
     "sensor_model",
     "default_reward_weights",
     "vehicle_params",
@@ -130,6 +131,15 @@ class EnvFacts:
     @property
     def damper_tau(self) -> float:
         """The damper's lag time constant (s)."""
+    @property
+    def speed_range(self) -> tuple[float, float]:
+        """Forward speed range (m/s), drawn uniformly per episode (equal ends: a fixed speed)."""
+    @property
+    def preview_distance(self) -> float:
+        """How far ahead of the front wheel the road is previewed (m); 0: no preview."""
+    @property
+    def preview_spacing(self) -> float:
+        """Distance between preview samples (m)."""
     @property
     def command_min(self) -> list[float]:
         """The lowest command per damper, the action's bound: c_min (N*s/m), or 0 V for the MR
@@ -246,6 +256,7 @@ class Policy:
         lqr_gain: list[float] | None = None,
         filter_gain: list[float] | None = None,
         gains: dict[str, float] | None = None,
+        preview_gain: list[float] | None = None,
     ) -> Policy:
         """The law ``controller`` for the environment of ``facts`` (``baselines.env_facts``: its
         ``model``, ``params``, ``observation_names``, ``normalize_actions``, ``control_dt``,
@@ -255,7 +266,8 @@ class Policy:
         row-major) for the LQG, whose filter predicts over ``control_dt`` with RK4 steps of
         ``physics_dt`` (s); ``gains``: law gains per damper (``c_sky``, ``c_gnd``, ``c_on`` with
         the corner's suffix) in place of the vehicle's, the actions staying within its
-        [c_min, c_max]. On the asymmetric damper the policy inverts the command in compression;
+        [c_min, c_max]; ``preview_gain`` (n_dampers x preview entries, row-major) for the
+        clipped preview LQR beside its ``lqr_gain``. On the asymmetric damper the policy inverts the command in compression;
         on the MR damper it commands the voltage for the law's coefficient (the inverse of its
         post-yield force; the passive law holds one voltage)."""
     def act(self, observation: Any, episode_start: Any = None) -> _F32:
@@ -320,6 +332,11 @@ def linear_model(
 ) -> tuple[_F64, _F64, _F64, _F64, list[str]]:
     """The linear active suspension the clipped LQR is designed on: ``(A, B, C, D,
     output_names)`` with dx/dt = A x + B u and cost outputs y = C x + D u."""
+
+def road_input(model: str, params: dict[str, float] | None = None) -> _F64:
+    """The road's input matrix E (state length x wheels) of the design model: with x_dev the
+    deviation from the static equilibrium on the road under the tyres,
+    dx_dev/dt = A x_dev + B u + E dr/dt."""
 
 def sensor_model(model: str, params: dict[str, float] | None = None) -> dict[str, Any]:
     """The linear model with the road as input and the sensors as outputs, which the clipped

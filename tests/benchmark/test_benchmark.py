@@ -90,7 +90,8 @@ def test_quick_benchmark_writes_a_well_formed_report_and_plots(tiny_agent, tmp_p
     assert "passive" in printed and "mixed_sh_add" in printed
     with open(out / "summary.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [r["policy"] for r in rows][: len(baselines.NAMES)] == list(baselines.NAMES)
+    names = baselines.names_for({})
+    assert [r["policy"] for r in rows][: len(names)] == list(names)
     assert rows[-1]["policy"].startswith("agent:")
     for r in rows:
         assert float(r["ci_low"]) <= float(r["mean_reward"]) <= float(r["ci_high"])

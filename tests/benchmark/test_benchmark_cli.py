@@ -99,7 +99,7 @@ def test_quick_quarter_car_benchmark_without_agents_skips_the_shipped_half_car_a
     if benchmark.find_shipped_agent() is not None:
         assert "not including the shipped agent" in err and HALF_CAR_ID in err
     rows = _summary(out)
-    names = baselines.NAMES
+    names = baselines.names_for({})
     assert [r["policy"] for r in rows] == list(names) + [n + benchmark.TUNED_SUFFIX for n in names]
 
 
@@ -107,7 +107,7 @@ def test_quick_full_car_benchmark_has_roll_and_every_law_at_both_gains(tmp_path,
     out = tmp_path / "full"
     assert benchmark.main(["--quick", "--model", "full", "--no-agent", "--out", str(out)]) == 0
     rows = _summary(out)
-    names = baselines.NAMES
+    names = baselines.names_for({})
     assert [r["policy"] for r in rows] == list(names) + [n + benchmark.TUNED_SUFFIX for n in names]
     assert all(float(r["roll_acc_rms"]) > 0 for r in rows)
     report = (out / "report.md").read_text()
@@ -123,7 +123,7 @@ def test_quick_full_car_benchmark_has_roll_and_every_law_at_both_gains(tmp_path,
 
 def test_thesis_gains_only(tmp_path):
     assert benchmark.main(["--quick", "--no-plots", "--no-bound", "--no-agent", "--gains", "thesis", "--out", str(tmp_path)]) == 0
-    assert [r["policy"] for r in _summary(tmp_path)] == list(baselines.NAMES)
+    assert [r["policy"] for r in _summary(tmp_path)] == list(baselines.names_for({}))
 
 
 def test_metric_bars_have_no_pitch_panel_for_the_quarter_car(tmp_path):

@@ -192,7 +192,7 @@ def test_every_law_runs_on_the_mr_damper(env_id):
     for name in baselines.NAMES:
         if name == "clipped_lqg":
             continue
-        full = name == "clipped_lqr"
+        full = bool(baselines.required_env_kwargs(name))
         env = venv
         if full:
             env = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", observation_mode="full", **mr)

@@ -26,8 +26,12 @@ def constants(env, suffix):
 
 
 def test_names_and_descriptions():
-    assert len(baselines.NAMES) == 15 and baselines.NAMES[0] == "passive"
-    assert baselines.NAMES[-2:] == ("clipped_lqr", "clipped_lqg")
+    assert len(baselines.NAMES) == 16 and baselines.NAMES[0] == "passive"
+    assert baselines.NAMES[-3:] == ("clipped_lqr", "clipped_preview_lqr", "clipped_lqg")
+    assert baselines.PREVIEW_NAMES == ("clipped_preview_lqr",)
+    # The preview laws only where there is a preview: the default benchmark is unchanged.
+    assert baselines.names_for({}) == tuple(n for n in baselines.NAMES if n != "clipped_preview_lqr")
+    assert baselines.names_for({"preview_distance": 5.0}) == baselines.NAMES
     for name in baselines.NAMES:
         info = baselines.describe(name)
         assert info["equations"] and info["summary"]

@@ -45,6 +45,6 @@ def test_the_best_tuned_law_is_the_best():
     seeds = list(range(EVAL_SEED, EVAL_SEED + 16))
     means = {
         name: benchmark.evaluate(name + ":tuned", HALF_CAR_ID, DEFAULT_ENV_KWARGS, seeds)["return"].mean()
-        for name in baselines.NAMES
+        for name in baselines.names_for({})
     }
     assert max(means, key=means.__getitem__) == "clipped_lqg"

@@ -71,6 +71,8 @@ pub enum LawNeeds {
     Sensors,
     /// The full physical state and the tyre deflections (`observation_mode="full"`).
     FullState,
+    /// The full state and the road preview (`observation_mode="full"`, `preview_distance > 0`).
+    Preview,
 }
 
 /// Where a law comes from.
@@ -327,6 +329,23 @@ pub const LAWS: &[LawSpec] = &[
         }],
         signals: "full state and tyre deflections (observation_mode='full')",
         needs: LawNeeds::FullState,
+        family: LawFamily::BeyondThesis,
+        build: None,
+    },
+    LawSpec {
+        name: "clipped_preview_lqr",
+        equations: "Tomizuka, ASME JDSMC 98 (1976); Hac, Vehicle System Dynamics 21 (1992): LQR with the previewed road velocity as a known disturbance",
+        summary: "u = -K (x - x_eq(road)) - sum_k G_k p_k: clipped_lqr's K and cost, plus a gain per previewed road sample p_k (the observation's preview entries), from the same Riccati solution: the road between the samples linear, its velocity beyond the preview zero in expectation; clipped as clipped_lqr. With no preview it is clipped_lqr.",
+        parameters: &[LawParameter {
+            name: "force_weight",
+            default: 1e-8,
+            low: 0.0,
+            high: f64::INFINITY,
+            integer: false,
+            doc: "cost of the actuator force (per N^2), as for clipped_lqr",
+        }],
+        signals: "full state, tyre deflections and the road preview (observation_mode='full', preview_distance > 0)",
+        needs: LawNeeds::Preview,
         family: LawFamily::BeyondThesis,
         build: None,
     },

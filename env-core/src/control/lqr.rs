@@ -111,6 +111,40 @@ pub fn linear_model<const W: usize, const S: usize>(car: &Vehicle<W, S>) -> Stat
     (a, b, c, dmat)
 }
 
+/// The road's input to the deviation from equilibrium, `E` (S x W): with `x_dev = x - x_eq(r)`
+/// the deviation from the static equilibrium on the road heights `r` under the tyres,
+/// `dx_dev/dt = A x_dev + B u + E dr/dt` for the (A, B) of [`linear_model`], because
+/// `A x_eq(r) + G r` is constant (equilibrium) and so `E = -d x_eq / d r`, read off
+/// [`Vehicle::equilibrium_on`] (linear in the road). The preview LQR's disturbance matrix.
+pub fn road_input<const W: usize, const S: usize>(car: &Vehicle<W, S>) -> DMatrix<f64> {
+    let base = car.equilibrium_on(&[0.0; W]);
+    let mut e = DMatrix::zeros(S, W);
+    for w in 0..W {
+        let mut road = [0.0; W];
+        road[w] = 1.0;
+        let moved = car.equilibrium_on(&road);
+        for i in 0..S {
+            e[(i, w)] = -(moved[i] - base[i]);
+        }
+    }
+    e
+}
+
+/// [`road_input`] of the design model of `params` ([`linear_model_of`]'s).
+pub fn road_input_of(params: &VehicleParams) -> Result<DMatrix<f64>> {
+    struct Design<'a>(&'a VehicleParams);
+    impl ModelVisitor for Design<'_> {
+        type Output = Result<DMatrix<f64>>;
+        fn visit<const W: usize, const S: usize>(self) -> Self::Output {
+            Ok(road_input(&Vehicle::<W, S>::new(
+                self.0,
+                ModelOptions::linear(),
+            )?))
+        }
+    }
+    params.model.dispatch(Design(params))
+}
+
 /// A state-feedback gain applied semi-actively.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClippedLqr {
@@ -148,13 +182,27 @@ impl ClippedLqr {
         state: &[f64; S],
         road: &[f64; W],
     ) -> [f64; W] {
+        self.damping_with(car, constants, state, road, &[0.0; W])
+    }
+
+    /// [`Self::damping`] for the desired force `-K (x - x_eq) - feedforward` (N per damper):
+    /// the preview LQR's.
+    pub fn damping_with<const W: usize, const S: usize>(
+        &self,
+        car: &Vehicle<W, S>,
+        constants: &[DamperConstants; W],
+        state: &[f64; S],
+        road: &[f64; W],
+        feedforward: &[f64; W],
+    ) -> [f64; W] {
         let equilibrium = car.equilibrium_on(road);
         let kin = car.kinematics(state);
         std::array::from_fn(|w| {
             let row = &self.gain[w * S..(w + 1) * S];
             let force: f64 = -(0..S)
                 .map(|j| row[j] * (state[j] - equilibrium[j]))
-                .sum::<f64>();
+                .sum::<f64>()
+                - feedforward[w];
             let v = kin.stroke_velocity[w];
             let k = &constants[w];
             if force * v > 0.0 && v.abs() > STROKE_VELOCITY_EPSILON {
@@ -162,6 +210,59 @@ impl ClippedLqr {
             } else {
                 k.c_min
             }
+        })
+    }
+}
+
+/// The clipped preview LQR (Tomizuka 1976; Hac 1992, "Optimal linear preview control of active
+/// vehicle suspension", Vehicle System Dynamics 21): the clipped LQR's state feedback plus a gain
+/// per previewed road sample, `u = -K (x - x_eq) - G p` with `p` the observation's preview
+/// entries (m, relative to the road under the front wheel of each track), clipped as
+/// [`ClippedLqr`] clips. Both gains are designed outside the hot path (`baselines.preview_gain`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClippedPreviewLqr {
+    /// The state feedback.
+    pub lqr: ClippedLqr,
+    /// Gain G, `W` rows of one entry per preview sample (N/m), in the observation's order.
+    pub preview_gain: Vec<f64>,
+}
+
+impl ClippedPreviewLqr {
+    /// Wrap the gains for a model with `wheels` wheels and `state_len` states; the preview
+    /// gain must have `wheels` rows of equal length.
+    pub fn new(
+        gain: Vec<f64>,
+        preview_gain: Vec<f64>,
+        wheels: usize,
+        state_len: usize,
+    ) -> Result<Self> {
+        let lqr = ClippedLqr::new(gain, wheels, state_len)?;
+        if !preview_gain.len().is_multiple_of(wheels) {
+            return Err(Error::invalid(
+                "preview_gain",
+                format!(
+                    "must have {wheels} rows of one entry per preview sample, got {} entries",
+                    preview_gain.len()
+                ),
+            ));
+        }
+        if preview_gain.iter().any(|g| !g.is_finite()) {
+            return Err(Error::invalid("preview_gain", "must be finite"));
+        }
+        Ok(Self { lqr, preview_gain })
+    }
+
+    /// Preview samples per row of the gain.
+    pub fn samples(&self, wheels: usize) -> usize {
+        self.preview_gain.len() / wheels
+    }
+
+    /// The feedforward force `G p` (N) per damper for preview entries `preview`.
+    pub fn feedforward<const W: usize>(&self, preview: impl Fn(usize) -> f64) -> [f64; W] {
+        let n = self.samples(W);
+        std::array::from_fn(|w| {
+            let row = &self.preview_gain[w * n..(w + 1) * n];
+            (0..n).map(|j| row[j] * preview(j)).sum()
         })
     }
 }
@@ -253,5 +354,38 @@ mod tests {
             }
         }
         assert!(ClippedLqr::new(vec![1.0; 3], 2, 8).is_err());
+    }
+
+    /// E is -d x_eq / d r: the equilibrium on a raised road is -E r, and the car is at rest
+    /// there (so `A x_eq(r) + G r` is the rest's constant, and d x_dev / dt = A x_dev + B u + E dr/dt).
+    #[test]
+    fn road_input_is_the_equilibrium_shift() {
+        let car = HalfCar::new(&VehicleParams::thesis_half(), ModelOptions::linear()).unwrap();
+        let e = road_input(&car);
+        for w in 0..2 {
+            let mut road = [0.0; 2];
+            road[w] = 0.01;
+            let x = car.equilibrium_on(&road);
+            // The equilibrium shift is -E r: heave and the wheel's height follow the road.
+            for i in 0..8 {
+                assert!((x[i] + e[(i, w)] * 0.01).abs() < 1e-15, "{i}");
+            }
+            let (ds, _) = car.eval(&x, &[0.0; 2], &road);
+            let ds0 = car.eval(&[0.0; 8], &[0.0; 2], &[0.0; 2]).0;
+            assert!(ds.iter().zip(ds0).all(|(d, d0)| (d - d0).abs() < 1e-9));
+        }
+        assert!(
+            (e[(4, 0)] + 1.0).abs() < 1e-12,
+            "the front wheel rides on its road"
+        );
+    }
+
+    #[test]
+    fn preview_lqr_validates_its_gains() {
+        assert!(ClippedPreviewLqr::new(vec![1.0; 16], vec![1.0; 3], 2, 8).is_err());
+        assert!(ClippedPreviewLqr::new(vec![1.0; 16], vec![f64::NAN; 2], 2, 8).is_err());
+        let law = ClippedPreviewLqr::new(vec![1.0; 16], vec![1.0, 2.0, 3.0, 4.0], 2, 8).unwrap();
+        assert_eq!(law.samples(2), 2);
+        assert_eq!(law.feedforward::<2>(|j| [10.0, 100.0][j]), [210.0, 430.0]);
     }
 }

@@ -11,6 +11,7 @@
 //! [c_min, c_max] (the hardware), whatever the gains.
 
 use super::lqg::{ClippedLqg, Estimator, SIGNALS_PER_CORNER};
+use super::lqr::ClippedPreviewLqr;
 use super::{Controller, DamperConstants, DamperSignals};
 use crate::env::SENSOR_SIGNALS;
 use crate::error::{Error, Result};
@@ -23,6 +24,8 @@ pub enum PolicyLaw {
     Controller(Controller),
     /// The clipped LQG: a filter with one estimate per batch row, and the clipped LQR on it.
     Lqg(ClippedLqg),
+    /// The clipped preview LQR: the full state and the observation's road preview.
+    PreviewLqr(ClippedPreviewLqr),
 }
 
 /// Everything besides its law a baseline policy is built from.
@@ -104,6 +107,13 @@ enum TypedLaw<const W: usize, const S: usize> {
         /// Whether a row's estimate belongs to the episode running (false: the next
         /// observation is an episode's first).
         started: Vec<bool>,
+    },
+    PreviewLqr {
+        law: ClippedPreviewLqr,
+        /// Where the state and the tyre deflections are.
+        state_index: ([usize; S], [usize; W]),
+        /// Where the preview entries are, in the observation's order.
+        preview_index: Vec<usize>,
     },
 }
 
@@ -203,6 +213,41 @@ impl<const W: usize, const S: usize> Typed<W, S> {
                 }
                 controller.check_model(params.model)?;
                 TypedLaw::Controller(controller)
+            }
+            PolicyLaw::PreviewLqr(law) => {
+                let Some(state_index) = state_index else {
+                    return Err(Error::invalid(
+                        "observation_mode",
+                        "clipped_preview_lqr needs the full state: make the environment with observation_mode=\"full\"",
+                    ));
+                };
+                let preview_index: Vec<usize> = names
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, n)| n.starts_with("preview_"))
+                    .map(|(k, _)| k)
+                    .collect();
+                if law.lqr.gain.len() != W * S {
+                    return Err(Error::invalid(
+                        "lqr_gain",
+                        format!("must have {W} x {S} entries, got {}", law.lqr.gain.len()),
+                    ));
+                }
+                if law.preview_gain.len() != W * preview_index.len() {
+                    return Err(Error::invalid(
+                        "preview_gain",
+                        format!(
+                            "must have {W} rows of one entry per preview entry of the observation ({}: preview_distance / preview_spacing per track), got {} entries",
+                            preview_index.len(),
+                            law.preview_gain.len()
+                        ),
+                    ));
+                }
+                TypedLaw::PreviewLqr {
+                    law,
+                    state_index,
+                    preview_index,
+                }
             }
             PolicyLaw::Lqg(lqg) => {
                 if options.mr().is_some() {
@@ -350,6 +395,19 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
                         .lqr
                         .damping(&estimator.car, &self.constants, &e, &[0.0; W])
                 }
+                TypedLaw::PreviewLqr {
+                    law,
+                    state_index: (s, t),
+                    preview_index,
+                } => {
+                    let state: [f64; S] = std::array::from_fn(|k| value(s[k]));
+                    let kin = self.car.kinematics(&state);
+                    let road: [f64; W] =
+                        std::array::from_fn(|w| kin.wheel_displacement[w] - value(t[w]));
+                    let feedforward = law.feedforward::<W>(|j| value(preview_index[j]));
+                    law.lqr
+                        .damping_with(&self.car, &self.constants, &state, &road, &feedforward)
+                }
             };
             let passive = matches!(&self.law, TypedLaw::Controller(law) if law.is_passive());
             for w in 0..W {
@@ -366,7 +424,7 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
     fn estimates(&self) -> Option<Vec<f64>> {
         match &self.law {
             TypedLaw::Lqg { estimates, .. } => Some(estimates.concat()),
-            TypedLaw::Controller(_) => None,
+            TypedLaw::Controller(_) | TypedLaw::PreviewLqr { .. } => None,
         }
     }
 

@@ -138,6 +138,21 @@ class EngineAttributes:
         return self.facts.travel_limit
 
     @property
+    def speed_range(self) -> tuple[float, float]:
+        """Forward speed range (m/s), drawn uniformly per episode (equal ends: a fixed speed)."""
+        return self.facts.speed_range
+
+    @property
+    def preview_distance(self) -> float:
+        """How far ahead of the front wheel the road is previewed (m); 0: no preview."""
+        return self.facts.preview_distance
+
+    @property
+    def preview_spacing(self) -> float:
+        """Distance between preview samples (m)."""
+        return self.facts.preview_spacing
+
+    @property
     def damping_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(c_min, c_max) per damper (N*s/m), front first."""
         return np.asarray(self.facts.c_min), np.asarray(self.facts.c_max)

@@ -22,6 +22,8 @@ REGISTRY: dict[str, dict[str, Any]] = {law["name"]: law for law in _core.law_reg
 #: Every baseline law: the thesis' chapter 4 with the weights of Table 6.1, then ADD, mixed
 #: SH-ADD, the clipped LQR and the clipped LQG.
 NAMES = tuple(REGISTRY)
+#: The laws that read the road preview (``preview_distance > 0``; without it they are the clipped LQR).
+PREVIEW_NAMES = tuple(name for name, law in REGISTRY.items() if law["needs"] == "preview")
 #: The thesis' laws: passive and the ten of chapter 4.
 THESIS_NAMES = tuple(name for name, law in REGISTRY.items() if law["family"] == "thesis")
 
@@ -80,9 +82,16 @@ def describe(name: str) -> dict[str, Any]:
     return law
 
 
+def names_for(env_kwargs: Mapping[str, Any]) -> tuple[str, ...]:
+    """The laws of :data:`NAMES` that an environment made with `env_kwargs` gives something to:
+    every one, but the preview laws only with a preview (``preview_distance > 0``)."""
+    preview = float(env_kwargs.get("preview_distance") or 0.0) > 0
+    return tuple(name for name in NAMES if preview or name not in PREVIEW_NAMES)
+
+
 def required_env_kwargs(name: str) -> dict[str, Any]:
     """The environment keywords a law needs (``observation_mode="full"`` for a full-state law)."""
-    return {"observation_mode": "full"} if _law(name)["needs"] == "full_state" else {}
+    return {"observation_mode": "full"} if _law(name)["needs"] in ("full_state", "preview") else {}
 
 
 #: The public facts of an environment a policy is built from.
@@ -99,6 +108,9 @@ ENV_FACTS = (
     "mr_force_scale",
     "control_dt",
     "physics_dt",
+    "speed_range",
+    "preview_distance",
+    "preview_spacing",
 )
 
 
@@ -199,20 +211,11 @@ def portable(matrix: np.ndarray, digits: int = DESIGN_DIGITS) -> np.ndarray:
     return np.asarray(flat, dtype=np.float64).reshape(np.shape(matrix))
 
 
-def lqr_gain(
-    model: str = "half",
-    params: dict[str, float] | None = None,
-    weights: dict[str, float] | None = None,
-    travel_limit: float = 0.1,
-    force_weight: float = LQR_FORCE_WEIGHT,
-) -> np.ndarray:
-    """The clipped LQR's gain K (n_dampers x state length) for a vehicle.
-
-    The linear model and its cost outputs come from the Rust core; the Riccati equation is
-    solved with scipy (design-time maths), the gain rounded (:func:`portable`). ``weights`` are
-    reward weights (default: the
-    environment's defaults); per-wheel outputs share their term's weight.
-    """
+def _riccati(
+    model: str, params: dict[str, float] | None, weights: dict[str, float] | None, travel_limit: float, force_weight: float
+) -> dict[str, np.ndarray]:
+    """The LQR design of the linear active suspension: ``a``, ``b``, ``r`` (the force's cost
+    with the output terms), ``p`` (the continuous-time Riccati solution) and ``gain`` (unrounded)."""
     from scipy.linalg import solve_continuous_are
 
     a, b, c, d, outputs = _core.linear_model(model, params, travel_limit)
@@ -234,7 +237,97 @@ def lqr_gain(
     big_r = d.T @ qy @ d + force_weight * np.eye(b.shape[1])
     cross = c.T @ qy @ d
     p = solve_continuous_are(a, b, big_q, big_r, s=cross)
-    return portable(np.linalg.solve(big_r, b.T @ p + cross.T))
+    return {"a": a, "b": b, "r": big_r, "p": p, "gain": np.linalg.solve(big_r, b.T @ p + cross.T)}
+
+
+def lqr_gain(
+    model: str = "half",
+    params: dict[str, float] | None = None,
+    weights: dict[str, float] | None = None,
+    travel_limit: float = 0.1,
+    force_weight: float = LQR_FORCE_WEIGHT,
+) -> np.ndarray:
+    """The clipped LQR's gain K (n_dampers x state length) for a vehicle.
+
+    The linear model and its cost outputs come from the Rust core; the Riccati equation is
+    solved with scipy (design-time maths), the gain rounded (:func:`portable`). ``weights`` are
+    reward weights (default: the
+    environment's defaults); per-wheel outputs share their term's weight.
+    """
+    return portable(_riccati(model, params, weights, travel_limit, force_weight)["gain"])
+
+
+def wheel_lags(model: str, params: dict[str, float]) -> tuple[list[float], list[int]]:
+    """How far behind the front axle each wheel runs on its track (m: 0 at the front, the
+    wheelbase at the rear), and its track (0: the only or the left one, 1: the right one)."""
+    shape = _shape(model)
+    wheelbase = params.get("cg_to_front_axle", 0.0) + params.get("cg_to_rear_axle", 0.0)
+    lags = [wheelbase * axle for axle in shape["wheel_axle"]]
+    tracks = [1 if corner.endswith("_right") else 0 for corner in shape["corner_suffixes"]]
+    return lags, tracks
+
+
+def preview_lqr_design(
+    model: str = "half",
+    params: dict[str, float] | None = None,
+    weights: dict[str, float] | None = None,
+    travel_limit: float = 0.1,
+    force_weight: float = LQR_FORCE_WEIGHT,
+    speed: float = 60.0 / 3.6,
+    preview_spacing: float = 0.25,
+    preview_samples: int = 0,
+) -> dict[str, np.ndarray]:
+    """The clipped preview LQR's design: ``{"gain": K, "preview_gain": G}``, the force
+    ``u = -K (x - x_eq) - G p`` for the preview entries ``p`` (the observation's order: per track
+    the heights at 1, 2, ... ``preview_samples`` spacings ahead of its front wheel, relative to
+    the road under it) at ``speed`` (m/s).
+
+    Hac (1992), continuous time: with ``E`` the road's input (:func:`_core.road_input`),
+    ``A_c = A - B K`` and ``P`` :func:`lqr_gain`'s Riccati solution, the optimal force for a
+    known road velocity ``w_j(t + tau)`` at wheel j is ``-K x - R^-1 B' s`` with
+    ``s = sum_j int_0^inf exp(A_c' tau) P E_j w_j(t + tau) dtau``. The road is linear between
+    the samples (the conditional mean of a road whose height is integrated white noise, ISO 8608
+    with waviness 2), and its velocity zero in expectation where nothing is seen: beyond the
+    preview, and at a rear wheel over the wheelbase behind the front one (a memoryless law does
+    not see it). Wheel j, ``lag_j`` behind the front axle, crosses the segment between the
+    samples k and k + 1 of its track during ``tau`` in ``[(k s + lag_j) / V, ((k + 1) s + lag_j) / V]``,
+    at the road velocity ``V (p_(k+1) - p_k) / s``. K and G are rounded (:func:`portable`).
+    With no samples G is empty and the law is the clipped LQR."""
+    from scipy.linalg import expm
+
+    if not (speed > 0 and np.isfinite(speed)):
+        raise ValueError(f"invalid `speed`: must be a finite number > 0 (m/s), got {speed}")
+    if not (preview_spacing > 0 and np.isfinite(preview_spacing)):
+        raise ValueError(f"invalid `preview_spacing`: must be a finite number > 0 (m), got {preview_spacing}")
+    if preview_samples < 0:
+        raise ValueError(f"invalid `preview_samples`: must be >= 0, got {preview_samples}")
+    design = _riccati(model, params, weights, travel_limit, force_weight)
+    a, b, p, gain = design["a"], design["b"], design["p"], design["gain"]
+    n = int(preview_samples)
+    full_params = _core.vehicle_params(model) if params is None else params
+    lags, tracks = wheel_lags(model, full_params)
+    wheels = b.shape[1]
+    n_tracks = max(tracks) + 1
+    preview_gain = np.zeros((wheels, n_tracks * n))
+    if n:
+        closed_t = (a - b @ gain).T
+        road = _core.road_input(model, params)
+        # R^-1 B' (A_c')^-1: int_t0^t1 exp(A_c' tau) dtau = (A_c')^-1 (exp(A_c' t1) - exp(A_c' t0)).
+        front = np.linalg.solve(design["r"], b.T) @ np.linalg.inv(closed_t)
+        step = expm(closed_t * preview_spacing / speed)
+        for j in range(wheels):
+            # exp(A_c' tau) P E_j at the sample times of wheel j: tau_k = (k s + lag_j) / V.
+            at = [expm(closed_t * lags[j] / speed) @ p @ road[:, j]]
+            for _ in range(n):
+                at.append(step @ at[-1])
+            # The force per unit road velocity over segment k, times V / s (the velocity per
+            # height difference), integrated over its dtau: V / s * (at[k+1] - at[k]).
+            segment = [speed / preview_spacing * front @ (at[k + 1] - at[k]) for k in range(n)]
+            # p_k enters segment k - 1 with + and segment k with -; p_0 = 0.
+            for k in range(1, n + 1):
+                after = segment[k] if k < n else 0.0
+                preview_gain[:, tracks[j] * n + k - 1] += segment[k - 1] - after
+    return {"gain": portable(gain), "preview_gain": portable(preview_gain)}
 
 
 def road_velocity_intensity(gd_n0: float, speed_kmh: float) -> float:
@@ -491,7 +584,7 @@ class Policy:
         damper_gains = {f"{k}{corner}" for k in ("c_sky", "c_gnd", "c_on") for corner, _ in _corners(self.model)}
         rust_gains = {k: v for k, v in self.params.items() if k in damper_gains}
         rest = {k: v for k, v in self.params.items() if k not in damper_gains}
-        gain = filter_gain = None
+        gain = filter_gain = preview_gain = None
         law_params = rest
         if law["designed"]:
             terms = _lqr_terms(self.model)
@@ -508,6 +601,22 @@ class Policy:
             weights.update({t: float(rest[f"weight_{t}"]) for t in terms if f"weight_{t}" in rest})
             force_weight = float(rest.get("force_weight", REGISTRY[name]["parameters"]["force_weight"]))
             gain = lqr_gain(self.model, facts["params"], weights, facts["travel_limit"], force_weight)
+            if name == "clipped_preview_lqr":
+                tracks = 2 if any(n.startswith("preview_right_") for n in self.observation_names) else 1
+                samples = sum(n.startswith("preview_") for n in self.observation_names) // tracks
+                low, high = facts["speed_range"]
+                design = preview_lqr_design(
+                    self.model,
+                    facts["params"],
+                    weights,
+                    facts["travel_limit"],
+                    force_weight,
+                    speed=0.5 * (low + high),
+                    preview_spacing=float(facts["preview_spacing"]),
+                    preview_samples=samples,
+                )
+                gain, preview_gain = design["gain"], design["preview_gain"]
+                self.preview_gain = preview_gain
             if name == "clipped_lqg":
                 road = {**design_road(env), **{k: float(rest[k]) for k in _LQG_ROAD if k in rest}}
                 self.design_road = road
@@ -530,6 +639,7 @@ class Policy:
             None if gain is None else gain.ravel().tolist(),
             None if filter_gain is None else filter_gain.ravel().tolist(),
             rust_gains,
+            None if preview_gain is None else preview_gain.ravel().tolist(),
         )
 
     @property
