@@ -216,6 +216,9 @@ def test_an_agent_of_the_full_observation_mode_runs_with_or_without_its_record(a
         ["--seeds", "0"],
         ["--duration", "-1"],
         ["--model", "truck"],
+        ["--preview-distance", "-1"],
+        ["--preview-distance", "1000"],
+        ["--preview-noise", "0.005"],
     ],
     ids=lambda a: " ".join(a),
 )
@@ -223,6 +226,26 @@ def test_invalid_values_are_usage_errors(argv, tmp_path, capsys):
     err = _refused(["--quick", "--no-agent", "--out", str(tmp_path / "out"), *argv], capsys)
     assert "usage:" in err and "error:" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_preview_benchmark_runs_the_preview_law_and_says_so(tmp_path):
+    argv = ["--quick", "--no-agent", "--no-plots", "--no-robustness", "--gains", "thesis", "--duration", "2", "--bump-speeds", ""]
+    assert benchmark.main([*argv, "--preview-distance", "5", "--preview-noise", "0.005", "--out", str(tmp_path / "p")]) == 0
+    suite = json.loads((tmp_path / "p" / "suite.json").read_text())
+    assert suite["env_kwargs"] == {"preview_distance": 5.0, "preview_noise": 0.005}
+    assert all(c["env_kwargs"]["preview_distance"] == 5.0 for c in suite["conditions"])
+    report = (tmp_path / "p" / "report.md").read_text()
+    assert "preview_distance=5.0" in report and "| clipped_preview_lqr |" in report
+    with open(tmp_path / "p" / "summary.csv") as f:
+        rows = {r["policy"]: float(r["mean_reward"]) for r in csv.DictReader(f)}
+    # Without a preview the preview law is left out, and the suite's file is what it was.
+    assert benchmark.main([*argv, "--out", str(tmp_path / "n")]) == 0
+    assert "env_kwargs" not in json.loads((tmp_path / "n" / "suite.json").read_text())
+    assert "clipped_preview_lqr" not in (tmp_path / "n" / "report.md").read_text()
+    with open(tmp_path / "n" / "summary.csv") as f:
+        plain = {r["policy"]: float(r["mean_reward"]) for r in csv.DictReader(f)}
+    # On class C (on the bump the clipped law's anticipation buys nothing: docs/baselines.md).
+    assert rows["clipped_preview_lqr"] > plain["clipped_lqr"]
 
 
 def test_an_invalid_road_class_is_a_usage_error_on_the_command_line(tmp_path):

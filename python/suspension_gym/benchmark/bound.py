@@ -445,7 +445,7 @@ def clairvoyant_bound(
         extra = {}
         for i, policy in enumerate(start_policies):
             extra[_policy_name(policy, i)] = policy
-    policies: dict[str, Any] = {name: name for name in baselines.NAMES}
+    policies: dict[str, Any] = {name: name for name in baselines.names_for(env_kwargs)}
     for name, policy in extra.items():
         if name in policies and policies[name] != policy:
             raise ValueError(f"invalid `start_policies`: two starts are named {name!r}")

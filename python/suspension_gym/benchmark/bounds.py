@@ -76,7 +76,7 @@ def compute_bounds(
     conditions = suite.conditions()
     recorded = results["actions"]
     started = time.time()
-    laws = [n for n in baselines.NAMES]
+    laws = list(baselines.names_for(suite.env_kwargs))
     starters = list(dict.fromkeys(laws + list(results["policies"])))
     for name in starters:
         if name in recorded:

@@ -48,14 +48,22 @@ def positive_int(text: str) -> int:
     return value
 
 
-def _positive_float(text: str) -> float:
+def _number(text: str, allowed: str, ok: Any) -> float:
     try:
         value = float(text)
     except ValueError:
         value = float("nan")
-    if not (np.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    if not (np.isfinite(value) and ok(value)):
+        raise argparse.ArgumentTypeError(f"expected a finite number {allowed}, got {text!r}")
     return value
+
+
+def _positive_float(text: str) -> float:
+    return _number(text, "> 0", lambda v: v > 0)
+
+
+def _non_negative_float(text: str) -> float:
+    return _number(text, ">= 0", lambda v: v >= 0)
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
@@ -119,6 +127,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seeds", type=positive_int, help=f"seeds per ISO condition {default('seeds_per_condition')}")
     parser.add_argument("--seed-base", type=int, help=f"first evaluation seed {default('seed_base')}")
     parser.add_argument("--duration", type=_positive_float, help=f"episode duration (s) {default('episode_duration')}")
+    parser.add_argument(
+        "--preview-distance",
+        type=_non_negative_float,
+        default=0.0,
+        help="road preview ahead of the front axle (m) in every condition; the preview laws run with it",
+    )
+    parser.add_argument("--preview-noise", type=_non_negative_float, help="standard deviation of each preview sample's noise (m)")
     parser.add_argument("--no-plots", action="store_true", help="tables only")
     parser.add_argument(
         "--no-robustness",
@@ -173,6 +188,12 @@ def main(argv: list[str] | None = None) -> int:
         suite.seed_base = args.seed_base
     if args.duration is not None:
         suite.episode_duration = args.duration
+    if args.preview_distance > 0:
+        suite.env_kwargs = {"preview_distance": args.preview_distance}
+        if args.preview_noise:
+            suite.env_kwargs["preview_noise"] = args.preview_noise
+    elif args.preview_noise is not None:
+        parser.error("argument --preview-noise: applies to a preview: give --preview-distance > 0 too")
     # Every condition must make an environment: the environment's own checks (speeds, seeds,
     # durations) become usage errors before anything runs.
     for condition in suite.conditions():
@@ -181,7 +202,11 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as error:
             parser.error(f"condition {condition.name!r}: {error}")
 
-    names = baselines.NAMES if not args.policies else tuple(p.strip() for p in args.policies.split(",") if p.strip())
+    names = (
+        baselines.names_for(suite.env_kwargs)
+        if not args.policies
+        else tuple(p.strip() for p in args.policies.split(",") if p.strip())
+    )
     for name in names:
         if name not in baselines.NAMES:
             parser.error(f"argument --policies: unknown policy {name!r}; known: {', '.join(baselines.NAMES)}")
@@ -193,13 +218,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.gains in ("tuned", "both"):
         model = baselines.env_facts(gym.make(suite.env_id, disable_env_checker=True).unwrapped)["model"]
         try:
-            baselines.tuned_gains(model)
+            tuned = baselines.tuned_gains(model)["gains"]
         except ValueError as error:
             if args.gains == "tuned":
                 parser.error(f"argument --gains: {error}")
             print(f"benchmark: the laws at their thesis gains only: {error}", file=sys.stderr)
         else:
-            policies.update({name + TUNED_SUFFIX: name + TUNED_SUFFIX for name in names})
+            policies.update({name + TUNED_SUFFIX: name + TUNED_SUFFIX for name in names if name in tuned})
     if "passive" not in policies:
         policies = {"passive": "passive", **policies}
 

@@ -66,8 +66,16 @@ class Suite:
     seed_base: int = SEED_BASE
     episode_duration: float = 10.0
     frontier_alphas: tuple[float, ...] = FRONTIER_ALPHAS
+    #: Environment keywords of every condition besides the road's (e.g. ``preview_distance``).
+    env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def conditions(self) -> list[Condition]:
+        out = self._road_conditions()
+        for condition in out:
+            condition.env_kwargs.update(self.env_kwargs)
+        return out
+
+    def _road_conditions(self) -> list[Condition]:
         out = []
         for i, road_class in enumerate(self.road_classes):
             for j, speed in enumerate(self.speeds_kmh):
@@ -98,7 +106,10 @@ class Suite:
         return out
 
     def to_json(self) -> dict[str, Any]:
-        return {**dataclasses.asdict(self), "conditions": [dataclasses.asdict(c) for c in self.conditions()]}
+        fields = dataclasses.asdict(self)
+        if not self.env_kwargs:
+            del fields["env_kwargs"]
+        return {**fields, "conditions": [dataclasses.asdict(c) for c in self.conditions()]}
 
     @property
     def model_name(self) -> str:
@@ -129,7 +140,8 @@ class Suite:
             )
         if self.bump_speeds_kmh:
             parts.append(f"the half-sine bump at {', '.join(f'{s:g}' for s in self.bump_speeds_kmh)} km/h")
-        return f"{self.model_name}, {' and '.join(parts) or 'no conditions'}, {self.episode_duration:g} s episodes"
+        extra = "".join(f", {k}={v!r}" for k, v in self.env_kwargs.items())
+        return f"{self.model_name}, {' and '.join(parts) or 'no conditions'}, {self.episode_duration:g} s episodes{extra}"
 
 
 #: The reduced suite of ``--quick``.
