@@ -236,6 +236,11 @@ impl<T: Real, const W: usize> Accumulator<T, W> {
         }
     }
 
+    /// The state of its ISO 2631-1 Wk filter.
+    pub fn wk(&self) -> WkState<T> {
+        self.wk
+    }
+
     /// Add one sample: the outputs of an evaluation at the start of a step and the body heave,
     /// pitch and roll there, with the vehicle's static tyre loads from `vehicle`. Returns the sample's squares the reward is made of (in
     /// `RewardWeights::NAMES` order): the Wk-weighted heave acceleration squared, the pitch and

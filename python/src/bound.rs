@@ -143,3 +143,136 @@ impl ClairvoyantEpisode {
         ))
     }
 }
+
+/// One episode of `model` configured by `env_kwargs` after `reset(seed=seed)`, under a
+/// receding-horizon controller that sees the configuration's road preview
+/// (`preview_distance`, `preview_spacing`, `preview_noise`) and plans `horizon` control steps:
+/// `PreviewMpc(model, seed, horizon, wheelbase_memory=True, **env_kwargs)` (env-core's
+/// `env::receding`; `wheelbase_memory`: whether the rear's road between the axles is known).
+#[pyclass(module = "suspension_gym._core")]
+pub struct PreviewMpc {
+    mpc: env_core::PreviewMpc,
+    actions: Vec<f64>,
+}
+
+/// `values` (any array of real numbers) as float64s, `expected` of them, into `out`.
+fn read_f64(
+    values: &Bound<'_, PyAny>,
+    name: &str,
+    expected: usize,
+    out: &mut Vec<f64>,
+) -> PyResult<()> {
+    let numpy = PyModule::import(values.py(), "numpy")?;
+    let as_array = numpy
+        .call_method1("ascontiguousarray", (values, "float64"))
+        .map_err(|e| {
+            PyValueError::new_err(format!(
+                "invalid `{name}`: must be an array of real numbers ({e})"
+            ))
+        })?;
+    let array = as_array.cast::<numpy::PyArrayDyn<f64>>()?;
+    if array.len() != expected {
+        return Err(PyValueError::new_err(format!(
+            "invalid `{name}`: must hold {expected} values, got shape {:?}",
+            array.shape()
+        )));
+    }
+    out.clear();
+    out.extend_from_slice(array.readonly().as_slice()?);
+    Ok(())
+}
+
+#[pymethods]
+impl PreviewMpc {
+    #[new]
+    #[pyo3(signature = (model, seed, horizon, wheelbase_memory=true, **env_kwargs))]
+    fn new(
+        py: Python<'_>,
+        model: &str,
+        seed: u64,
+        horizon: usize,
+        wheelbase_memory: bool,
+        env_kwargs: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let settings = EnvConfig::from_keywords(
+            model_kind(model)?,
+            EnvKind::Single,
+            kwargs(env_kwargs)?,
+            AutoresetMode::Disabled,
+        )
+        .map_err(value_error)?;
+        let mpc = py
+            .detach(|| env_core::PreviewMpc::new(settings.config, seed, horizon, wheelbase_memory))
+            .map_err(value_error)?;
+        Ok(Self {
+            mpc,
+            actions: Vec::new(),
+        })
+    }
+
+    /// Control steps of the episode.
+    #[getter]
+    fn steps(&self) -> usize {
+        self.mpc.steps()
+    }
+
+    /// Control steps applied so far.
+    #[getter]
+    fn step(&self) -> usize {
+        self.mpc.step()
+    }
+
+    /// Dampers (actions per control step).
+    #[getter]
+    fn n_dampers(&self) -> usize {
+        self.mpc.n_dampers()
+    }
+
+    /// Control steps of the current window.
+    #[getter]
+    fn window_steps(&self) -> usize {
+        self.mpc.window_steps()
+    }
+
+    /// (low, high): the bounds of one step's actions, one per damper.
+    fn action_bounds<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+        let (low, high) = self.mpc.action_bounds();
+        (PyArray1::from_vec(py, low), PyArray1::from_vec(py, high))
+    }
+
+    /// (the window's return, its gradient by `actions`, shape (window_steps, dampers)).
+    fn window_return_and_gradient<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<(f64, Bound<'py, PyArray2<f64>>)> {
+        let shape = [self.mpc.window_steps(), self.mpc.n_dampers()];
+        read_f64(actions, "actions", shape[0] * shape[1], &mut self.actions)?;
+        let Self { mpc, actions } = self;
+        let mut gradient = vec![0.0; actions.len()];
+        let value = py
+            .detach(|| mpc.window_return_and_gradient(actions, &mut gradient))
+            .map_err(value_error)?;
+        Ok((value, PyArray1::from_vec(py, gradient).reshape(shape)?))
+    }
+
+    /// Apply `action` (one per damper) for one control step; its reward.
+    fn advance(&mut self, action: &Bound<'_, PyAny>) -> PyResult<f64> {
+        read_f64(action, "action", self.mpc.n_dampers(), &mut self.actions)?;
+        self.mpc.advance(&self.actions).map_err(value_error)
+    }
+
+    /// The return of the steps applied so far.
+    #[getter]
+    fn episode_return(&self) -> f64 {
+        self.mpc.result().episode_return
+    }
+
+    /// The reward of every step applied so far.
+    fn rewards<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, self.mpc.result().rewards.clone())
+    }
+}

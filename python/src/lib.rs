@@ -29,6 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<facts::ObservationLayout>()?;
     m.add_class::<policy::Policy>()?;
     m.add_class::<bound::ClairvoyantEpisode>()?;
+    m.add_class::<bound::PreviewMpc>()?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::transmissibility, m)?)?;
     m.add_function(wrap_pyfunction!(roads::iso8608_profile, m)?)?;

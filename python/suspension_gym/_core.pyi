@@ -20,6 +20,7 @@ __all__ = [
     "ObservationLayout",
     "Policy",
     "ClairvoyantEpisode",
+    "PreviewMpc",
     "simulate",
     "transmissibility",
     "iso8608_profile",
@@ -312,6 +313,37 @@ class ClairvoyantEpisode:
         """(return, its gradient by the actions, shape (steps, dampers)): at a kink (lift-off,
         bump stop) the derivative of the branch evaluated; at the action bounds the derivative
         into the box."""
+
+@final
+class PreviewMpc:
+    """One episode under a receding-horizon controller that sees the configuration's road
+    preview and plans ``horizon`` control steps (``benchmark.preview_mpc``); with
+    ``wheelbase_memory`` the rear's road between the axles is known (the front drove over it)."""
+
+    def __new__(cls, model: str, seed: int, horizon: int, wheelbase_memory: bool = True, **env_kwargs: Any) -> PreviewMpc: ...
+    @property
+    def steps(self) -> int:
+        """Control steps of the episode."""
+    @property
+    def step(self) -> int:
+        """Control steps applied so far."""
+    @property
+    def n_dampers(self) -> int:
+        """Dampers (actions per control step)."""
+    @property
+    def window_steps(self) -> int:
+        """Control steps of the current window."""
+    def action_bounds(self) -> tuple[_F64, _F64]:
+        """(low, high): the bounds of one step's actions, one per damper."""
+    def window_return_and_gradient(self, actions: Any) -> tuple[float, _F64]:
+        """(the window's return, its gradient by ``actions``, shape (window_steps, dampers))."""
+    def advance(self, action: Any) -> float:
+        """Apply ``action`` (one per damper) for one control step; its reward."""
+    @property
+    def episode_return(self) -> float:
+        """The return of the steps applied so far."""
+    def rewards(self) -> _F64:
+        """The reward of every step applied so far."""
 
 def simulate(**kwargs: Any) -> dict[str, Any]:
     """A closed-loop run in Rust (see ``suspension_gym.simulate``)."""

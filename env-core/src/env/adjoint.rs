@@ -238,28 +238,40 @@ struct TapeEntry<const W: usize, const S: usize> {
     held: [f64; W],
 }
 
+/// Where a forward pass starts, and where it ends: the state, the damper's coefficient and the
+/// metric accumulator (its Wk filter's state).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Start<const W: usize, const S: usize> {
+    pub(super) state: [f64; S],
+    pub(super) coefficient: [f64; W],
+    pub(super) accumulator: Accumulator<f64, W>,
+}
+
 /// One episode of one model (W wheels, state length S).
 #[derive(Clone, Debug)]
-struct Episode<const W: usize, const S: usize> {
-    car: Vehicle<W, S>,
+pub(super) struct Episode<const W: usize, const S: usize> {
+    pub(super) car: Vehicle<W, S>,
     body: BodyMotions<W>,
-    damper: Damper<W>,
+    pub(super) damper: Damper<W>,
     metrics: MetricConstants<W>,
     /// The damper's lag over a physics step: weight of the old coefficient in the held one and
     /// in the next one (both 0 for an ideal damper).
     mean_retention: f64,
     retention: f64,
-    normalize_actions: bool,
-    steps: usize,
-    substeps: usize,
-    dt: f64,
+    pub(super) normalize_actions: bool,
+    pub(super) steps: usize,
+    pub(super) substeps: usize,
+    pub(super) dt: f64,
     /// Reward weights ([`RewardWeights::NAMES`] order) and 1 / travel_limit^2.
     weights: [f64; TERMS],
     inv_travel_sq: f64,
     /// Road heights under the wheels, `2 * substeps + 1` stage times per control step.
-    road: Vec<[f64; W]>,
-    initial_state: [f64; S],
-    initial_coefficient: [f64; W],
+    pub(super) road: Vec<[f64; W]>,
+    /// The episode's forward speed (m/s).
+    pub(super) speed: f64,
+    /// Where the forward pass starts, and where the last one ended.
+    pub(super) initial: Start<W, S>,
+    pub(super) end: Start<W, S>,
     tape: Vec<TapeEntry<W, S>>,
     /// Wk-weighted heave acceleration per physics step (forward), then its adjoint's image
     /// through the transposed filter (reverse).
@@ -280,7 +292,7 @@ pub struct ForwardResult {
 }
 
 impl<const W: usize, const S: usize> Episode<W, S> {
-    fn new(config: EnvConfig, seed: u64) -> Result<Self> {
+    pub(super) fn new(config: EnvConfig, seed: u64) -> Result<Self> {
         let steps = config.episode_steps;
         let substeps = config.substeps;
         if steps.saturating_mul(substeps) > MAX_TAPE_PHYSICS_STEPS {
@@ -304,8 +316,12 @@ impl<const W: usize, const S: usize> Episode<W, S> {
         let shared = &engine.shared;
         let body = BodyMotions::of(&shared.car)?;
         let chunk = &mut engine.chunks[0];
-        let initial_state = std::array::from_fn(|k| chunk.state[k].lane(0));
-        let initial_coefficient = std::array::from_fn(|w| chunk.coefficient[w].lane(0));
+        let speed = chunk.slots[0].speed;
+        let initial = Start {
+            state: std::array::from_fn(|k| chunk.state[k].lane(0)),
+            coefficient: std::array::from_fn(|w| chunk.coefficient[w].lane(0)),
+            accumulator: Accumulator::<f64, W>::new(),
+        };
         // The road under the wheels at every stage time, sampled as the engine samples it.
         let per_step = 2 * substeps + 1;
         let mut buffer = vec![L::splat(0.0); per_step * W];
@@ -340,15 +356,16 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                 0.0
             },
             road,
-            initial_state,
-            initial_coefficient,
+            speed,
+            initial,
+            end: initial,
             tape: Vec::new(),
             weighted: Vec::new(),
             wk_bar: Vec::new(),
         })
     }
 
-    fn check_actions(&self, actions: &[f64]) -> Result<()> {
+    pub(super) fn check_actions(&self, actions: &[f64]) -> Result<()> {
         if actions.len() != self.steps * W {
             return Err(Error::invalid(
                 "actions",
@@ -419,7 +436,7 @@ impl<const W: usize, const S: usize> Episode<W, S> {
 
     /// The forward pass: the engine's step arithmetic with `T = f64`. With `record` the tape
     /// the reverse pass reads is kept.
-    fn forward(&mut self, actions: &[f64], record: bool) -> ForwardResult {
+    pub(super) fn forward(&mut self, actions: &[f64], record: bool) -> ForwardResult {
         let substeps = self.substeps;
         let per_step = 2 * substeps + 1;
         let dt = self.dt;
@@ -432,11 +449,13 @@ impl<const W: usize, const S: usize> Episode<W, S> {
             tape.reserve(self.steps * substeps);
             weighted.reserve(self.steps * substeps);
         }
-        let mut state = self.initial_state;
-        let mut coefficient = self.initial_coefficient;
-        let mut accumulator = Accumulator::<f64, W>::new();
+        let Start {
+            mut state,
+            mut coefficient,
+            mut accumulator,
+        } = self.initial;
         let vehicle_constants = self.car.lane_constants::<f64>();
-        let mut wk_state = WkState::<f64>::new();
+        let mut wk_state = accumulator.wk();
         let mut result = ForwardResult {
             rewards: Vec::with_capacity(self.steps),
             ..ForwardResult::default()
@@ -500,11 +519,20 @@ impl<const W: usize, const S: usize> Episode<W, S> {
         }
         self.tape = tape;
         self.weighted = weighted;
+        self.end = Start {
+            state,
+            coefficient,
+            accumulator,
+        };
         result
     }
 
     /// The return and its gradient by the actions (written into `gradient`).
-    fn return_and_gradient(&mut self, actions: &[f64], gradient: &mut [f64]) -> ForwardResult {
+    pub(super) fn return_and_gradient(
+        &mut self,
+        actions: &[f64],
+        gradient: &mut [f64],
+    ) -> ForwardResult {
         let result = self.forward(actions, true);
         gradient.fill(0.0);
         if result.terminated {

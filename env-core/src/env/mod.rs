@@ -25,6 +25,7 @@ mod chunk;
 pub mod engine;
 pub mod layout;
 pub mod parallel;
+mod receding;
 pub mod roofline;
 pub mod sensors;
 mod shared;
@@ -37,6 +38,7 @@ pub use buffers::{EngineBuffers, RowWidths, StepBuffers};
 pub use chunk::{TRACE_FIELDS, TRACE_WHEEL_FIELDS};
 pub use engine::{AnyEngine, Engine, EnvEngine, Seeds, new_engine};
 pub use layout::{EntryKind, ObservationEntry, ObservationLayout, ObservationMode, SENSOR_SIGNALS};
+pub use receding::{PreviewMpc, PreviewSight};
 pub use spec::{
     AutoresetMode, COUNT_INFO, EnvConfig, EnvSettings, NON_FINITE_PENALTY, RewardWeights,
     RoadChoice,

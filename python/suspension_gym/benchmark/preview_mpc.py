@@ -1,0 +1,100 @@
+"""``preview_mpc``: a receding-horizon reference with road preview, on the clairvoyant bound's
+machinery. Reference: docs/benchmark.md, "Road preview"."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .. import _core
+from .bound import _engine_kwargs, model_of, replay, single_threaded_blas
+
+#: The window covers the preview and at least this long (s): the body's motion (about 1.2 Hz)
+#: settles within it.
+HORIZON_SECONDS = 1.0
+#: L-BFGS-B options of the first window (from the constant start) and of every later one (warm
+#: started from the previous plan, shifted by one step).
+FIRST_WINDOW_OPTIONS: dict[str, Any] = {"maxiter": 300, "maxfun": 600, "maxcor": 20, "ftol": 1e-12, "gtol": 1e-10}
+WINDOW_OPTIONS: dict[str, Any] = {"maxiter": 12, "maxfun": 24, "maxcor": 10, "ftol": 1e-12, "gtol": 1e-10}
+
+
+def horizon_steps(env: Any) -> int:
+    """The window (control steps) for `env`: its preview time at the middle of its speeds, and at
+    least :data:`HORIZON_SECONDS`."""
+    low, high = env.unwrapped.speed_range
+    preview_time = env.unwrapped.preview_distance / (0.5 * (low + high))
+    return max(1, math.ceil(max(HORIZON_SECONDS, preview_time) / env.unwrapped.control_dt - 1e-9))
+
+
+def episode(
+    env_id: str,
+    env_kwargs: Mapping[str, Any],
+    seed: int,
+    horizon: int | None = None,
+    window_options: Mapping[str, Any] | None = None,
+    wheelbase_memory: bool = True,
+) -> dict[str, Any]:
+    """One episode of ``preview_mpc``: at every control step L-BFGS-B maximises the return of the
+    next ``horizon`` steps (default :func:`horizon_steps`) from the plant's exact state over the
+    road as the preview sees it (see env-core ``env/receding.rs``; ``wheelbase_memory``: the
+    rear's road between the axles known, as the front drove over it), and the first action is
+    applied. Returns ``return`` (the plant's), ``actions`` (float32, steps x dampers: what an
+    environment steps with), ``evaluations`` and ``seconds`` (CPU time of this thread)."""
+    from scipy.optimize import minimize
+
+    kwargs = _engine_kwargs(env_kwargs)
+    env: Any = gym.make(env_id, disable_env_checker=True, **kwargs)
+    horizon = horizon_steps(env) if horizon is None else int(horizon)
+    mpc = _core.PreviewMpc(model_of(env_id), int(seed), horizon, wheelbase_memory, **kwargs)
+    low, high = mpc.action_bounds()
+    began = time.thread_time()
+    evaluations = 0
+    plan = np.tile(0.5 * (low + high), (mpc.window_steps, 1))
+    scale = max(abs(mpc.window_return_and_gradient(plan)[0]), 1e-12)
+
+    def objective(x: np.ndarray) -> tuple[float, np.ndarray]:
+        nonlocal evaluations
+        evaluations += 1
+        value, gradient = mpc.window_return_and_gradient(x.reshape(-1, mpc.n_dampers))
+        if not np.isfinite(value):
+            return float("inf"), np.zeros(x.size)
+        return -value / scale, -gradient.ravel() / scale
+
+    applied = []
+    options = dict(FIRST_WINDOW_OPTIONS)
+    with single_threaded_blas():
+        while mpc.step < mpc.steps:
+            steps = mpc.window_steps
+            plan = plan[:steps]
+            bounds = list(zip(np.tile(low, steps), np.tile(high, steps)))
+            result = minimize(objective, plan.ravel(), jac=True, method="L-BFGS-B", bounds=bounds, options=options)
+            options = dict(window_options or WINDOW_OPTIONS)
+            plan = np.clip(result.x.reshape(steps, -1), low, high)
+            action = plan[0].astype(np.float32)
+            applied.append(action)
+            mpc.advance(action)
+            plan = np.concatenate([plan[1:], plan[-1:]])
+    return {
+        "return": mpc.episode_return,
+        "actions": np.array(applied, dtype=np.float32),
+        "horizon": horizon,
+        "evaluations": evaluations,
+        "seconds": time.thread_time() - began,
+    }
+
+
+def evaluate_mpc(env_id: str, env_kwargs: Mapping[str, Any], seeds: Sequence[int], **options: Any) -> dict[str, Any]:
+    """``preview_mpc`` on each seed's episode, its actions replayed through the environment:
+    what :func:`suspension_gym.benchmark.evaluate` returns (``return`` and the metrics per seed),
+    with ``seconds`` (CPU per episode) and ``evaluations`` per seed."""
+    runs = [episode(env_id, env_kwargs, seed, **options) for seed in seeds]
+    out = replay(env_id, env_kwargs, seeds, np.stack([r["actions"] for r in runs]))
+    out["seconds"] = np.array([r["seconds"] for r in runs])
+    out["evaluations"] = np.array([r["evaluations"] for r in runs])
+    out["plant_return"] = np.array([r["return"] for r in runs])
+    return out

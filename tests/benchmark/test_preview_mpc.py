@@ -1,0 +1,61 @@
+"""``preview_mpc``: the receding-horizon reference with road preview. With a preview as long as the
+episode and no noise it is the clairvoyant bound; with none it is at least the clipped LQR; its
+actions replayed through the environment score the plant's return."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from suspension_gym import FULL_CAR_ID, HALF_CAR_ID, QUARTER_CAR_ID, _core, baselines
+from suspension_gym.benchmark import preview_mpc
+from suspension_gym.benchmark.bound import clairvoyant_bound
+from suspension_gym.benchmark.evaluation import evaluate
+
+SHORT = {"road_class": "D", "speed_kmh": 60.0, "episode_duration": 0.8}
+
+
+@pytest.mark.parametrize("env_id", [QUARTER_CAR_ID, HALF_CAR_ID, FULL_CAR_ID])
+def test_a_preview_as_long_as_the_episode_reproduces_the_clairvoyant_bound(env_id):
+    seeds = [4]
+    bound = clairvoyant_bound(env_id, SHORT, seeds)["return"]
+    # 20 m ahead at 60 km/h: 1.2 s, beyond the episode's end from the first step.
+    mpc = preview_mpc.evaluate_mpc(env_id, {**SHORT, "preview_distance": 20.0}, seeds)
+    assert mpc["return"][0] >= bound[0] * 1.005, (mpc["return"], bound)
+    # Its actions replayed through the environment score the plant's return (float32 state).
+    np.testing.assert_allclose(mpc["return"], mpc["plant_return"], rtol=1e-5)
+
+
+def test_without_preview_it_is_at_least_the_clipped_lqr_and_below_the_bound():
+    seeds = [4, 5]
+    full = {**SHORT, "observation_mode": "full"}
+    lqr = evaluate(baselines.make("clipped_lqr", gym.make(HALF_CAR_ID, **full)), HALF_CAR_ID, full, seeds)["return"]
+    mpc = preview_mpc.evaluate_mpc(HALF_CAR_ID, SHORT, seeds)
+    bound = clairvoyant_bound(HALF_CAR_ID, SHORT, seeds)["return"]
+    assert np.all(mpc["return"] > lqr), (mpc["return"], lqr)
+    assert np.all(mpc["return"] <= bound + 1e-9 * np.abs(bound)), (mpc["return"], bound)
+    assert np.all(mpc["seconds"] > 0) and np.all(mpc["evaluations"] >= 80)
+
+
+def test_the_window_is_the_preview_and_at_least_a_second():
+    env = gym.make(HALF_CAR_ID, preview_distance=50.0, speed_kmh=90.0)
+    assert preview_mpc.horizon_steps(env) == 200
+    assert preview_mpc.horizon_steps(gym.make(HALF_CAR_ID)) == 100
+
+
+def test_bad_input_names_the_parameter():
+    with pytest.raises(ValueError, match="damper_model"):
+        _core.PreviewMpc("half", 0, 10, damper_model="mr")
+    with pytest.raises(ValueError, match="horizon"):
+        _core.PreviewMpc("half", 0, 0)
+    mpc = _core.PreviewMpc("half", 0, 10, episode_duration=0.02)
+    with pytest.raises(ValueError, match="actions"):
+        mpc.window_return_and_gradient(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="action"):
+        mpc.advance([1.0])
+    mpc.advance([1000.0, 1000.0])
+    mpc.advance([1000.0, 1000.0])
+    with pytest.raises(ValueError, match="ended"):
+        mpc.advance([1000.0, 1000.0])
+    assert mpc.rewards().shape == (2,) and mpc.step == 2
