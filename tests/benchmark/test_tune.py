@@ -174,11 +174,27 @@ def test_cli_usage_errors(capsys):
         ["--reward-weights", "heave"],
         ["--reward-weights", "heave=1,wobble=2"],
         ["--episode-duration", "-1"],
+        ["--preview-noise", "0.005"],
+        ["--preview-distance", "-1"],
     ):
         with pytest.raises(SystemExit) as e:
             tune.main(args)
         assert e.value.code == 2, args
     assert "wobble" in capsys.readouterr().err
+
+
+def test_the_preview_law_is_tuned_on_a_preview_and_says_so(tmp_path):
+    out = tmp_path / "gains.json"
+    argv = ["--model", "quarter", "--budget", "1", "--search-seeds", "1", "--validation-seeds", "1"]
+    argv += ["--episode-duration", "0.5", "--preview-distance", "5", "--preview-noise", "0.005", "--out", str(out)]
+    assert tune.main([*argv, "--laws", "clipped_preview_lqr"]) == 0
+    entry = json.loads(out.read_text())["entries"][0]
+    record = entry["laws"]["clipped_preview_lqr"]
+    assert record["env_kwargs"] == {"preview_distance": 5.0, "preview_noise": 0.005}
+    assert entry["recipe"]["env_kwargs"] == record["env_kwargs"]
+    assert set(record["gains"]) == set(baselines.law_gains("clipped_preview_lqr", "quarter"))
+    env = gym.make(QUARTER_CAR_ID, observation_mode="full", preview_distance=5.0)
+    assert baselines.make("clipped_preview_lqr", env, gains="tuned", gains_file=out).params == record["gains"]
 
 
 def test_search_coordinates_round_trip():

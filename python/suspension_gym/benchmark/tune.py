@@ -113,6 +113,8 @@ class Recipe:
     validation_seeds: int = 16
     budget: int = 40
     episode_duration: float = 10.0
+    #: Environment keywords of every episode besides the road's (the preview laws' preview).
+    env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
     def env_id(self) -> str:
@@ -122,7 +124,7 @@ class Recipe:
         return dict(self.reward_weights) if self.reward_weights is not None else _core.default_reward_weights(self.model)
 
     def base_kwargs(self) -> dict[str, Any]:
-        kwargs: dict[str, Any] = {"episode_duration": self.episode_duration}
+        kwargs: dict[str, Any] = {"episode_duration": self.episode_duration, **self.env_kwargs}
         if self.reward_weights is not None:
             kwargs["reward_weights"] = dict(self.reward_weights)
         return kwargs
@@ -152,6 +154,7 @@ class Recipe:
     def describe(self) -> dict[str, Any]:
         return {
             "objective": "mean episode return (the env's reward) per episode",
+            **({"env_kwargs": dict(self.env_kwargs)} if self.env_kwargs else {}),
             "search": {
                 "conditions": [{"road_class": c, "speed_kmh_range": list(SPEED_RANGE_KMH)} for c in ROAD_CLASSES],
                 "seeds": f"{SEARCH_SEED_BASE} + 1000 * class_index + k, k < {self.search_seeds} "
@@ -269,6 +272,7 @@ def tune_law(name: str, recipe: Recipe, log: Any = None) -> dict[str, Any]:
         c["thesis_return"] /= n
         c["tuned_return"] /= n
     record: dict[str, Any] = {
+        **({"env_kwargs": dict(recipe.env_kwargs)} if recipe.env_kwargs else {}),
         "gains": {g: float(v) for g, v in best.items()},
         "thesis_gains": {g: float(v) for g, v in thesis.items()},
         "tuned": [g.name for g in space],
@@ -441,7 +445,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("--model", choices=sorted(ENV_IDS), default=defaults.model, help="vehicle model")
-    parser.add_argument("--laws", default=",".join(baselines.NAMES), help="comma-separated laws to tune")
+    parser.add_argument(
+        "--laws", help="comma-separated laws to tune (default: every law, the preview laws only with --preview-distance)"
+    )
+    parser.add_argument(
+        "--preview-distance", type=float, default=0.0, help="road preview of every episode (m; the preview laws need one)"
+    )
+    parser.add_argument("--preview-noise", type=float, default=0.0, help="noise of each preview sample (m)")
     parser.add_argument(
         "--out",
         type=pathlib.Path,
@@ -466,7 +476,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--episode-duration", type=float, default=defaults.episode_duration, help="episode length (s)")
     parser.add_argument("--jobs", type=_positive, default=1, help="laws tuned in parallel (processes)")
     args = parser.parse_args(argv)
-    laws = [n.strip() for n in args.laws.split(",") if n.strip()]
+    env_kwargs: dict[str, Any] = {}
+    if args.preview_distance:
+        env_kwargs["preview_distance"] = args.preview_distance
+        if args.preview_noise:
+            env_kwargs["preview_noise"] = args.preview_noise
+    elif args.preview_noise:
+        parser.error("--preview-noise: applies to a preview: give --preview-distance > 0 too")
+    laws = list(baselines.names_for(env_kwargs)) if args.laws is None else [n.strip() for n in args.laws.split(",") if n.strip()]
     unknown = [n for n in laws if n not in baselines.NAMES]
     if unknown or not laws:
         parser.error(f"--laws: unknown law(s) {', '.join(unknown) or '(none given)'}; known: {', '.join(baselines.NAMES)}")
@@ -480,11 +497,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         validation_seeds=args.validation_seeds,
         budget=args.budget,
         episode_duration=args.episode_duration,
+        env_kwargs=env_kwargs,
     )
     try:
         _check_weights(recipe)
     except ValueError as e:
-        parser.error(f"--reward-weights: {e}")
+        parser.error(str(e))
     out = args.out if args.out is not None else CHECKOUT_GAINS_FILE
     if args.out is None and not out.exists():
         parser.error(f"--out is required outside the source checkout (the default, {out}, is the checkout's shipped file)")
@@ -495,7 +513,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _check_weights(recipe: Recipe) -> None:
-    """Raise ValueError if the env refuses the recipe's reward weights."""
+    """Raise ValueError if the env refuses the recipe's reward weights or keywords."""
     import gymnasium as gym
 
     gym.make(recipe.env_id, **recipe.base_kwargs()).close()
