@@ -34,6 +34,7 @@ REPORTS = {
     "half": "baselines/results/report.md",
     "full": "baselines/results/full_car/report.md",
     "held-out": "baselines/results/held_out/report.md",
+    "preview": "baselines/results/preview/preview.md",
     "throughput": "baselines/results/throughput.md",
     "full-throughput": "baselines/results/full_car/throughput.md",
     "agents": "python/suspension_gym/data/agents/README.md",

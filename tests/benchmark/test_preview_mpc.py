@@ -59,3 +59,30 @@ def test_bad_input_names_the_parameter():
     with pytest.raises(ValueError, match="ended"):
         mpc.advance([1000.0, 1000.0])
     assert mpc.rewards().shape == (2,) and mpc.step == 2
+
+
+def test_the_value_of_preview_study_runs_from_the_command_line(tmp_path):
+    from suspension_gym.benchmark import preview_value
+
+    assert preview_value.main(["--quick", "--workers", "1", "--out", str(tmp_path)]) == 0
+    report = (tmp_path / "preview.md").read_text()
+    assert "| preview_mpc | 0 mm |" in report and "| clipped_preview_lqr | 5 mm |" in report
+    assert "| clipped_lqr:tuned |" in report and preview_value.NO_MEMORY in report
+    assert (tmp_path / "preview.png").read_bytes()[:4] == b"\x89PNG"
+    import csv
+
+    with open(tmp_path / "preview.csv") as f:
+        rows = list(csv.DictReader(f))
+    mpc = {(float(r["preview_s"]), float(r["noise_m"])): float(r["gap_closed"]) for r in rows if r["policy"] == "preview_mpc"}
+    lqr = {
+        (float(r["preview_s"]), float(r["noise_m"])): float(r["gap_closed"]) for r in rows if r["policy"] == "clipped_preview_lqr"
+    }
+    # Preview helps both; the MPC is ahead of the clipped law; noise costs the MPC.
+    assert mpc[(0.25, 0.0)] > mpc[(0.0, 0.0)] and lqr[(0.25, 0.0)] > lqr[(0.0, 0.0)]
+    assert all(mpc[k] > lqr[k] for k in mpc)
+    assert mpc[(0.25, 0.005)] < mpc[(0.25, 0.0)]
+    # The report is made again from the table (and the time the study took) alone.
+    (tmp_path / "preview.png").unlink()
+    assert preview_value.main(["--quick", "--report-only", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "preview.md").read_text() == report and (tmp_path / "preview.png").exists()
+    assert "The whole study took" in report
