@@ -99,7 +99,7 @@ def test_the_results_at_a_glance_are_the_recorded_ones():
     best = max(baselines.THESIS_NAMES[1:], key=recorded.__getitem__)
     assert f"best thesis law\n`{best}`" in glance or f"best thesis law `{best}`" in glance
     # And the laws said to beat passive on the suite's reward are those that do.
-    beat = sorted(name for name in baselines.NAMES if recorded[name] > recorded["passive"])
+    beat = sorted(name for name in baselines.names_for({}) if recorded[name] > recorded["passive"])
     sentence = re.search(r"On the suite's reward only (.*?) beat passive", DOCS["baselines.md"], flags=re.S).group(1)
     assert sorted(re.findall(r"`(\w+)`", sentence)) == beat
 
@@ -138,3 +138,32 @@ def test_the_robustness_at_a_glance_is_the_recorded_one():
     assert laden == mean("clipped_lqr:tuned", "payload") and max(payload, key=payload.__getitem__) == "clipped_lqr:tuned"
     rises = [-float(rows[(p, "payload")]["change_pct"]) for p in payload]
     assert "by 8-10 %" in glance and all(8.0 <= round(x) <= 10.0 for x in rises)
+
+
+def test_the_value_of_preview_the_readme_and_the_docs_state_is_the_recorded_one():
+    with open(ROOT / "baselines" / "results" / "preview" / "preview.csv") as f:
+        rows = list(csv.DictReader(f))
+
+    def gap(policy, seconds=0.0, noise=0.0):
+        values = [
+            float(r["gap_closed"])
+            for r in rows
+            if (r["policy"], float(r["preview_s"]), float(r["noise_m"])) == (policy, seconds, noise)
+        ]
+        return f"{100 * sum(values) / len(values):.1f} %"
+
+    readme = " ".join(README.split())
+    assert f"closes {gap('preview_mpc')} of the gap without preview" in readme
+    assert f"{gap('preview_mpc:no_wheelbase_memory')} if it forgets it) and {gap('preview_mpc', 1.0)} with 1 s" in readme
+    assert f"the clipped preview LQR {gap('clipped_preview_lqr', 1.0)}" in readme
+    docs = " ".join(DOCS["benchmark.md"].split())
+    for claim in (
+        f"rises from {gap('preview_mpc')} without preview to {gap('preview_mpc', 0.1)} with 0.1 s",
+        f"{gap('preview_mpc', 0.25)} with 0.25 s and {gap('preview_mpc', 1.0)} with 1 s",
+        f"it stops at {gap('preview_mpc', 1.0, 0.005)}",
+        f"{gap('clipped_preview_lqr')} to {gap('clipped_preview_lqr', 1.0)}",
+        f"({gap('clipped_preview_lqr', 1.0, 0.005)} with the noise)",
+        f"tuned clipped LQR ({gap('clipped_lqr:tuned')}) and LQG ({gap('clipped_lqg:tuned')})",
+        f"forgets the road between the axles closes {gap('preview_mpc:no_wheelbase_memory')}",
+    ):
+        assert claim in docs, claim
