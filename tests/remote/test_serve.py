@@ -443,6 +443,28 @@ def test_a_remote_mr_damper_env_gives_its_facts_and_a_law_acts_as_locally():
         near.close()
 
 
+def test_a_remote_env_with_road_preview_serves_its_entries_and_the_preview_law_acts_as_locally():
+    server = shared_server()
+    kwargs = {"max_episode_steps": 30, "preview_distance": 3.0, "preview_noise": 0.002, "observation_mode": "full"}
+    far = remote.make_vec(server.address, HALF, 2, num_threads=1, **kwargs)
+    near = local_vec(HALF, 2, **kwargs)
+    try:
+        assert far.get_attr("preview_distance") == (3.0, 3.0)
+        np.testing.assert_array_equal(far.get_attr("speed_range"), near.get_attr("speed_range"))
+        assert far.single_observation_space == near.single_observation_space
+        policies = [baselines.make("clipped_preview_lqr", env) for env in (far, near)]
+        np.testing.assert_array_equal(policies[0].preview_gain, policies[1].preview_gain)
+        obs = [env.reset(seed=3)[0] for env in (far, near)]
+        for _ in range(30):
+            np.testing.assert_array_equal(*obs)
+            actions = [p.predict(o)[0] for p, o in zip(policies, obs)]
+            np.testing.assert_array_equal(*actions)
+            obs = [env.step(a)[0] for env, a in zip((far, near), actions)]
+    finally:
+        far.close()
+        near.close()
+
+
 def test_protocols_own_dm_env_adaptor_client():
     """dm_env_rpc's DmEnvAdaptor steps a world created with dm_env_adaptor.create_world."""
     server = shared_server()
