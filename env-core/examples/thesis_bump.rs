@@ -22,6 +22,7 @@ fn main() {
                 dt: 1e-4,
                 damper_tau: 0.0,
                 controller: Controller::Law(Law::from_name(law, &[]).unwrap()),
+                preview: Default::default(),
             };
             let r = simulate(&cfg).unwrap();
             let m = |n: &str| {

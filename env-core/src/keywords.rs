@@ -379,7 +379,22 @@ pub const SIMULATE_KEYWORDS: &[Keyword] = &[
     keyword(
         "lqr_gain",
         "designed",
-        "clipped_lqr's gain K (n_dampers x state length)",
+        "clipped_lqr's and clipped_preview_lqr's gain K (n_dampers x state length)",
+    ),
+    keyword(
+        "preview_distance",
+        "0",
+        "road preview of clipped_preview_lqr, ahead of the front axle (m)",
+    ),
+    keyword(
+        "preview_spacing",
+        "0.25",
+        "distance between clipped_preview_lqr's preview samples (m)",
+    ),
+    keyword(
+        "preview_gain",
+        "designed",
+        "clipped_preview_lqr's gain G (n_dampers x preview samples of every track)",
     ),
 ];
 /// Every keyword of `simulate()`.
@@ -819,12 +834,44 @@ pub fn road_spec(kw: &mut Kwargs, layout: TrackLayout) -> Result<RoadSpec> {
     }
 }
 
-/// Parse `controller` and `controller_params` (and, for `clipped_lqr`, `lqr_gain`).
+/// Parse `controller` and `controller_params` (and, for `clipped_lqr`, `lqr_gain`; for
+/// `clipped_preview_lqr` also `preview_gain`).
 pub fn controller(kw: &mut Kwargs, default: &str, model: ModelKind) -> Result<Controller> {
     let name = kw.str_or("controller", default)?;
     let params = kw.map("controller_params")?;
     let gain = kw.floats("lqr_gain")?;
-    controller_of(&name, &params, gain, model)
+    let preview_gain = kw.floats("preview_gain")?;
+    if name != "clipped_preview_lqr" {
+        if preview_gain.is_some() {
+            return Err(Error::invalid(
+                "preview_gain",
+                format!("applies to controller=\"clipped_preview_lqr\" only, not {name:?}"),
+            ));
+        }
+        return controller_of(&name, &params, gain, model);
+    }
+    if !params.is_empty() {
+        return Err(Error::invalid(
+            "controller_params",
+            format!("{name} takes its design through lqr_gain and preview_gain"),
+        ));
+    }
+    let (Some(gain), Some(preview_gain)) = (gain, preview_gain) else {
+        return Err(Error::invalid(
+            "preview_gain",
+            format!(
+                "{name} needs lqr_gain and preview_gain (suspension_gym.baselines.preview_lqr_design designs them)"
+            ),
+        ));
+    };
+    Ok(Controller::PreviewLqr(
+        crate::control::lqr::ClippedPreviewLqr::new(
+            gain,
+            preview_gain,
+            model.n_wheels(),
+            model.state_len(),
+        )?,
+    ))
 }
 
 /// The controller `name` (a law of the registry [`crate::control::LAWS`]) with the law

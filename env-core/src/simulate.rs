@@ -2,6 +2,7 @@
 //! in the thesis' bond-graph expressions), the states, forces and metrics recorded.
 
 use crate::control::{Controller, DamperConstants, DamperSignals};
+use crate::env::layout::Preview;
 use crate::error::{Error, Result, require_positive};
 use crate::integrate::{StageTime, rk4_step};
 use crate::keywords::{
@@ -35,6 +36,8 @@ pub struct SimulationConfig {
     pub damper_tau: f64,
     /// The control law.
     pub controller: Controller,
+    /// The road ahead the preview law sees (none by default).
+    pub preview: Preview,
 }
 
 impl SimulationConfig {
@@ -52,8 +55,15 @@ impl SimulationConfig {
         crate::error::require_positive("duration", duration)?;
         let speed = speed_kmh / 3.6;
         let road = road_spec(&mut kw, TrackLayout::of(&params))?;
-        RoadGenerator::new(&road)?
-            .check_length(road_length_needed(&params, speed, duration), "duration")?;
+        let preview = Preview {
+            distance: kw.f64_or("preview_distance", Preview::default().distance)?,
+            spacing: kw.f64_or("preview_spacing", Preview::default().spacing)?,
+        };
+        preview.validate()?;
+        RoadGenerator::new(&road)?.check_length(
+            road_length_needed(&params, speed, duration) + preview.distance,
+            "duration",
+        )?;
         let seed = seed(&mut kw)?;
         let dt = kw.f64_or("dt", 1e-4)?;
         if dt.is_finite() && dt > 0.0 && dt < MIN_STEP {
@@ -64,6 +74,7 @@ impl SimulationConfig {
         }
         let damper_tau = crate::keywords::damper_tau(&mut kw, &options)?;
         let controller = controller(&mut kw, "passive", model)?;
+        check_preview(&controller, &preview, &params)?;
         kw.finish()?;
         Ok(SimulationConfig {
             params,
@@ -75,7 +86,38 @@ impl SimulationConfig {
             dt,
             damper_tau,
             controller,
+            preview,
         })
+    }
+}
+
+/// The preview law's gain against the preview: one entry per sample of every track (the full
+/// car's left and right).
+fn check_preview(controller: &Controller, preview: &Preview, params: &VehicleParams) -> Result<()> {
+    let tracks = match TrackLayout::of(params) {
+        TrackLayout::One => 1,
+        TrackLayout::Two { .. } => 2,
+    };
+    match controller {
+        Controller::PreviewLqr(law) => {
+            let wheels = params.model.n_wheels();
+            let expected = tracks * preview.samples();
+            if law.samples(wheels) != expected {
+                return Err(Error::invalid(
+                    "preview_gain",
+                    format!(
+                        "must have {wheels} rows of {expected} entries ({tracks} track(s) x preview_distance / preview_spacing), got {} entries",
+                        law.preview_gain.len()
+                    ),
+                ));
+            }
+            Ok(())
+        }
+        _ if preview.distance > 0.0 => Err(Error::invalid(
+            "preview_distance",
+            "applies to controller=\"clipped_preview_lqr\" only",
+        )),
+        _ => Ok(()),
     }
 }
 
@@ -169,8 +211,10 @@ fn run<const W: usize, const S: usize>(
     )?;
     config.controller.check_model(config.params.model)?;
     let generator = RoadGenerator::new(&config.road)?;
-    let road_length = road_length_needed(&config.params, config.speed, config.duration);
+    let road_length =
+        road_length_needed(&config.params, config.speed, config.duration) + config.preview.distance;
     generator.check_length(road_length, "duration")?;
+    check_preview(&config.controller, &config.preview, &config.params)?;
     let profile = generator.realise(config.seed, road_length);
     let wheelbase = config.params.wheelbase();
     let start = profile.front_start(wheelbase);
@@ -228,9 +272,21 @@ fn run<const W: usize, const S: usize>(
             body_acceleration: body_acc_sensor[w],
         });
         let road0 = road_at(t);
-        let wanted = config
-            .controller
-            .damping(&car, &constants, &signals, &state, &road0);
+        let wanted = match &config.controller {
+            // Each track's road ahead of its front wheel (wheel 0, and the full car's wheel 1,
+            // front right), relative to the road under it: the env's preview entries.
+            Controller::PreviewLqr(law) => {
+                let samples = config.preview.samples();
+                let feedforward = law.feedforward::<W>(|j| {
+                    let (track, k) = (j / samples, j % samples + 1);
+                    let ahead = road_at(t + k as f64 * config.preview.spacing / speed);
+                    ahead[track] - road0[track]
+                });
+                law.lqr
+                    .damping_with(&car, &constants, &state, &road0, &feedforward)
+            }
+            controller => controller.damping(&car, &constants, &signals, &state, &road0),
+        };
         // The command that makes the damper act with the coefficient the law wants.
         let passive = config.controller.is_passive();
         let command = damper.clip(&std::array::from_fn(|w| {
@@ -393,6 +449,7 @@ mod tests {
             dt: 1e-3,
             damper_tau: 0.0,
             controller: Controller::Law(Law::from_name(law, &[]).unwrap()),
+            preview: Preview::default(),
         }
     }
 

@@ -90,7 +90,11 @@ def simulate(**kwargs: Any) -> dict[str, Any]:
       ``controller_params``: dict, e.g. ``{"alpha": 0.85}`` for ``hybrid_sh_gh``;
       ``clipped_lqr`` is designed as the baseline designs it
       (:func:`suspension_gym.baselines.lqr_gain` with the default reward weights) unless
-      ``lqr_gain`` gives its gain, an ``(n_dampers, state length)`` array
+      ``lqr_gain`` gives its gain, an ``(n_dampers, state length)`` array;
+      ``clipped_preview_lqr`` sees the road ``preview_distance`` (m) ahead of the front axle every
+      ``preview_spacing`` (m) [0.25] and is designed as the baseline designs it
+      (:func:`suspension_gym.baselines.preview_lqr_design` at the run's speed) unless
+      ``lqr_gain`` and ``preview_gain`` give its gains
 
     Returns a dict of numpy arrays: ``t``, ``heave``, ``heave_acc``, ``pitch`` and ``pitch_acc``
     (half and full car), ``roll`` and ``roll_acc`` (full car); per wheel, shape
@@ -106,7 +110,36 @@ def simulate(**kwargs: Any) -> dict[str, Any]:
     """
     if kwargs.get("controller") == "clipped_lqr":
         kwargs["lqr_gain"] = _clipped_lqr_gain(kwargs)
+    if kwargs.get("controller") == "clipped_preview_lqr" and "preview_gain" not in kwargs and "lqr_gain" not in kwargs:
+        kwargs.update(_preview_lqr_design(kwargs))
     return _core.simulate(**kwargs)
+
+
+def _preview_lqr_design(kwargs: dict[str, Any]) -> dict[str, list[float]]:
+    """The clipped preview LQR's gains for a ``simulate`` call, designed for its vehicle, speed
+    and preview (the core checks the keywords themselves when it runs)."""
+    from .policies import baselines  # on first use: the design-time maths load scipy
+
+    model = kwargs.get("model", "half")
+    try:
+        params = vehicle_params(model, kwargs.get("preset"), kwargs.get("params"))
+        distance, spacing = float(kwargs.get("preview_distance", 0.0)), float(kwargs.get("preview_spacing", 0.25))
+        speed = float(kwargs.get("speed_kmh", 60.0)) / 3.6
+        samples = int(distance / spacing + 1e-9) if 0 < distance <= 100 and spacing > 0 else 0
+        if samples > 1000:
+            return {}  # more than the preview takes: the core names preview_spacing
+        design = baselines.preview_lqr_design(
+            model,
+            params,
+            None,
+            float(kwargs.get("travel_limit", 0.1)),
+            speed=speed,
+            preview_spacing=spacing,
+            preview_samples=samples,
+        )
+    except (TypeError, ValueError):
+        return {}  # the core names the keyword
+    return {"lqr_gain": design["gain"].ravel().tolist(), "preview_gain": design["preview_gain"].ravel().tolist()}
 
 
 def _clipped_lqr_gain(kwargs: dict[str, Any]) -> list[float]:

@@ -133,3 +133,42 @@ def test_iso_road_and_seed_determinism():
 def test_bad_input_raises_value_error_naming_the_parameter(kwargs, name):
     with pytest.raises(ValueError, match=name):
         suspension_gym.simulate(**{"duration": 0.1, **kwargs})
+
+
+def test_the_preview_law_in_simulate_is_the_clipped_lqr_without_preview_and_uses_the_road_ahead():
+    road = {"road_class": "C", "speed_kmh": 60.0, "duration": 3.0, "dt": 1e-3, "seed": 5}
+    lqr = suspension_gym.simulate(controller="clipped_lqr", **road)
+    none = suspension_gym.simulate(controller="clipped_preview_lqr", **road)
+    for key in ("heave_acc", "damping", "tire_force"):
+        np.testing.assert_array_equal(none[key], lqr[key])
+    seen = suspension_gym.simulate(controller="clipped_preview_lqr", preview_distance=5.0, **road)
+
+    def cost(run):
+        """The design's terms at the default reward weights (heave Wk-weighted, pitch, tyre)."""
+        m = run["metrics"]
+        return m["iso_weighted_heave_rms"] ** 2 + 0.5 * m["pitch_acc_rms"] ** 2 + 5.0 * m["tyre_load_ratio_rms"] ** 2
+
+    assert cost(seen) < 0.95 * cost(lqr), (cost(seen), cost(lqr))
+    assert seen["metrics"]["stroke_peak"] < lqr["metrics"]["stroke_peak"]
+    full = {**road, "model": "full"}
+    both = suspension_gym.simulate(controller="clipped_preview_lqr", preview_distance=5.0, **full)
+    assert cost(both) < 0.95 * cost(suspension_gym.simulate(controller="clipped_lqr", **full))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "keyword"),
+    [
+        ({"controller": "skyhook_on_off", "preview_distance": 5.0}, "preview_distance"),
+        ({"controller": "skyhook_on_off", "preview_gain": [1.0, 2.0]}, "preview_gain"),
+        (
+            {"controller": "clipped_preview_lqr", "preview_distance": 1.0, "lqr_gain": [0.0] * 16, "preview_gain": [0.0] * 6},
+            "preview_gain",
+        ),
+        ({"controller": "clipped_preview_lqr", "lqr_gain": [0.0] * 16}, "preview_gain"),
+        ({"controller": "clipped_preview_lqr", "preview_distance": 1.0, "preview_spacing": 0.0}, "preview_spacing"),
+        ({"controller": "clipped_preview_lqr", "preview_distance": -1.0}, "preview_distance"),
+    ],
+)
+def test_the_preview_keywords_of_simulate_name_themselves(kwargs, keyword):
+    with pytest.raises(ValueError, match=keyword):
+        suspension_gym.simulate(duration=0.1, **kwargs)

@@ -115,8 +115,10 @@ def test_bad_input_names_the_parameter():
         _core.Policy("clipped_preview_lqr", facts, lqr_gain=gain, preview_gain=[0.0] * 6)
     with pytest.raises(ValueError, match="preview_gain"):
         _core.Policy("clipped_lqr", facts, lqr_gain=gain, preview_gain=[0.0] * 8)
-    with pytest.raises(ValueError, match="baselines.make"):
+    with pytest.raises(ValueError, match="preview_gain"):
         suspension_gym.simulate(controller="clipped_preview_lqr", lqr_gain=gain)
+    with pytest.raises(ValueError, match="baselines.make"):
+        suspension_gym.simulate(controller="clipped_lqg", lqr_gain=gain)
     with pytest.raises(ValueError, match="preview_spacing"):
         baselines.preview_lqr_design(preview_spacing=0.0, preview_samples=3)
     assert baselines.required_env_kwargs("clipped_preview_lqr") == {"observation_mode": "full"}

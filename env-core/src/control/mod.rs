@@ -70,6 +70,9 @@ pub enum Controller {
     Law(Law),
     /// The clipped LQR (full-state feedback).
     Lqr(lqr::ClippedLqr),
+    /// The clipped preview LQR: `simulate()` adds the feedforward of the road ahead
+    /// ([`lqr::ClippedPreviewLqr::feedforward`]); [`Self::damping`] alone is its state feedback.
+    PreviewLqr(lqr::ClippedPreviewLqr),
 }
 
 impl Controller {
@@ -78,6 +81,7 @@ impl Controller {
         match self {
             Self::Law(law) => law.name(),
             Self::Lqr(_) => "clipped_lqr",
+            Self::PreviewLqr(_) => "clipped_preview_lqr",
         }
     }
 
@@ -96,6 +100,7 @@ impl Controller {
         match self {
             Self::Law(law) => std::array::from_fn(|w| law.damping(&constants[w], &signals[w])),
             Self::Lqr(lqr) => lqr.damping(car, constants, state, road),
+            Self::PreviewLqr(law) => law.lqr.damping(car, constants, state, road),
         }
     }
 
@@ -113,6 +118,13 @@ impl Controller {
                 lqr::ClippedLqr::new(lqr.gain.clone(), model.n_wheels(), model.state_len())
                     .map(|_| ())
             }
+            Self::PreviewLqr(law) => lqr::ClippedPreviewLqr::new(
+                law.lqr.gain.clone(),
+                law.preview_gain.clone(),
+                model.n_wheels(),
+                model.state_len(),
+            )
+            .map(|_| ()),
         }
     }
 }

@@ -205,6 +205,12 @@ impl<const W: usize, const S: usize> Typed<W, S> {
         };
         let law = match law {
             PolicyLaw::Controller(controller) => {
+                if matches!(controller, Controller::PreviewLqr(_)) {
+                    return Err(Error::invalid(
+                        "controller",
+                        "clipped_preview_lqr reads the observation's preview: build it as PolicyLaw::PreviewLqr",
+                    ));
+                }
                 if matches!(controller, Controller::Lqr(_)) && state_index.is_none() {
                     return Err(Error::invalid(
                         "observation_mode",
