@@ -235,9 +235,15 @@ def test_a_preview_benchmark_runs_the_preview_law_and_says_so(tmp_path):
     assert suite["env_kwargs"] == {"preview_distance": 5.0, "preview_noise": 0.005}
     assert all(c["env_kwargs"]["preview_distance"] == 5.0 for c in suite["conditions"])
     report = (tmp_path / "p" / "report.md").read_text()
-    assert "preview_distance=5.0" in report and "| clipped_preview_lqr |" in report
+    assert "preview_distance=5.0" in report and "| clipped_preview_lqr |" in report and "| preview_mpc |" in report
     with open(tmp_path / "p" / "summary.csv") as f:
         rows = {r["policy"]: float(r["mean_reward"]) for r in csv.DictReader(f)}
+    # The receding-horizon reference is ahead of the clipped law, and below each episode's bound.
+    assert rows["preview_mpc"] > rows["clipped_preview_lqr"]
+    with open(tmp_path / "p" / "gap_closed.csv") as f:
+        assert all(float(r["gap_closed"]) <= 1.0 for r in csv.DictReader(f) if r["policy"] == "preview_mpc")
+    assert benchmark.main([*argv, "--preview-distance", "5", "--no-preview-mpc", "--no-bound", "--out", str(tmp_path / "q")]) == 0
+    assert "preview_mpc" not in (tmp_path / "q" / "report.md").read_text()
     # Without a preview the preview law is left out, and the suite's file is what it was.
     assert benchmark.main([*argv, "--out", str(tmp_path / "n")]) == 0
     assert "env_kwargs" not in json.loads((tmp_path / "n" / "suite.json").read_text())

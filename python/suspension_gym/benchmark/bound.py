@@ -19,7 +19,7 @@ import numpy as np
 
 from .. import __version__, _core
 from ..policies import baselines
-from .evaluation import evaluate
+from .evaluation import Replay, evaluate
 
 #: Bump when the optimiser or what a bound means changes (the engine's own changes show in the
 #: starts' returns, which are part of the key).
@@ -507,21 +507,7 @@ class OpenLoopPolicy:
         return self.actions[:, k].copy(), None
 
 
-class _OpenLoop:
-    """The policy that steps recorded actions (seeds x steps x dampers) one step per call."""
-
-    def __init__(self, actions: np.ndarray) -> None:
-        self.actions = np.asarray(actions, dtype=np.float32)
-        self.step = 0
-
-    def predict(self, observation: Any) -> tuple[np.ndarray, None]:
-        if self.step >= self.actions.shape[1]:
-            raise ValueError(f"invalid `actions`: {self.actions.shape[1]} steps, but the episodes are longer")
-        self.step += 1
-        return self.actions[:, self.step - 1], None
-
-
 def replay(env_id: str, env_kwargs: Mapping[str, Any], seeds: Sequence[int], actions: np.ndarray) -> dict[str, np.ndarray]:
     """Step each seed's episode open-loop with `actions` (seeds x steps x dampers) on the native
     vector env: ``{"return": per seed, <metric>: per seed}`` by :func:`suspension_gym.benchmark.evaluate`."""
-    return evaluate(_OpenLoop(actions), env_id, _engine_kwargs(env_kwargs), seeds)
+    return evaluate(Replay(actions), env_id, _engine_kwargs(env_kwargs), seeds)

@@ -20,6 +20,7 @@ from ..policies.agents import SHIPPED_AGENTS, AgentPolicy, find_shipped_agents, 
 from . import robustness
 from .bounds import compute_bounds, shipped_bounds_dirs
 from .evaluation import run_suite
+from .preview_mpc import PreviewMpcReference
 from .report import format_gap_table, format_table, summarise, write_outputs
 from .suite import HELD_OUT_SEED_BASE, HELD_OUT_SUITE, QUICK_SUITE, TUNED_SUFFIX, Suite
 
@@ -134,6 +135,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="road preview ahead of the front axle (m) in every condition; the preview laws run with it",
     )
     parser.add_argument("--preview-noise", type=_non_negative_float, help="standard deviation of each preview sample's noise (m)")
+    parser.add_argument(
+        "--no-preview-mpc",
+        action="store_true",
+        help="with a preview, leave out preview_mpc (the receding-horizon reference: about 0.7 s of CPU per s of driving)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="tables only")
     parser.add_argument(
         "--no-robustness",
@@ -227,6 +233,9 @@ def main(argv: list[str] | None = None) -> int:
             policies.update({name + TUNED_SUFFIX: name + TUNED_SUFFIX for name in names if name in tuned})
     if "passive" not in policies:
         policies = {"passive": "passive", **policies}
+    if suite.env_kwargs.get("preview_distance") and not args.no_preview_mpc and not args.policies:
+        reference = PreviewMpcReference()
+        policies[reference.name] = reference
 
     if args.no_agent:
         print("benchmark: no trained agents (--no-agent)", file=sys.stderr)

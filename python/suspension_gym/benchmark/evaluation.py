@@ -30,6 +30,20 @@ def policy_env_kwargs(policy: Any, env_id: str) -> dict[str, Any]:
     return dict(getattr(policy, "env_kwargs", {}))
 
 
+class Replay:
+    """The policy that steps recorded actions (seeds x steps x dampers) one step per call."""
+
+    def __init__(self, actions: np.ndarray) -> None:
+        self.actions = np.asarray(actions, dtype=np.float32)
+        self.step = 0
+
+    def predict(self, observation: Any) -> tuple[np.ndarray, None]:
+        if self.step >= self.actions.shape[1]:
+            raise ValueError(f"invalid `actions`: {self.actions.shape[1]} steps, but the episodes are longer")
+        self.step += 1
+        return self.actions[:, self.step - 1], None
+
+
 def law_and_gains(name: str) -> tuple[str, str]:
     """The law and the gains a baseline policy's name in the benchmark means: ``"skyhook_on_off"``
     is the law at the thesis' gains, ``"skyhook_on_off" + TUNED_SUFFIX`` at the tuned ones
@@ -55,8 +69,10 @@ def evaluate(
     ``{"return": array, <metric>: array, ...}`` per episode, in seed order.
 
     ``policy`` is a baseline name, a :class:`~suspension_gym.baselines.Policy`, an
-    :class:`AgentPolicy` (refused with ValueError when it does not fit `env_id`), or anything
-    with ``predict(obs) -> (actions, _)`` (then ``env_kwargs`` must fit it). With ``trace=True``
+    :class:`AgentPolicy` (refused with ValueError when it does not fit `env_id`), anything
+    with ``predict(obs) -> (actions, _)`` (then ``env_kwargs`` must fit it), or a reference that
+    plans each episode's actions itself, ``plan(env_id, env_kwargs, seeds) -> actions`` (seeds x
+    steps x dampers; ``preview_mpc``), whose actions are then stepped. With ``trace=True``
     the first episode is also recorded at every physics step (``result["trace"]``). With
     ``record_actions=True`` the actions stepped are returned too: ``result["actions"]`` (seeds x
     steps x dampers, float32 as the environment takes them; NaN after a terminated episode's
@@ -71,6 +87,8 @@ def evaluate(
         kwargs.update(baselines.required_env_kwargs(law))
     else:
         kwargs.update(policy_env_kwargs(policy, env_id))
+        if callable(getattr(policy, "plan", None)):
+            policy = Replay(policy.plan(env_id, kwargs, seeds))
     # Any: the native vector env (its trace, one seed per sub-environment), typed as a bare VectorEnv.
     venv: Any = gym.make_vec(env_id, num_envs=len(seeds), vectorization_mode="vector_entry_point", num_threads=1, **kwargs)
     if isinstance(policy, str):
@@ -115,6 +133,8 @@ def _policy_identity(policy: Any) -> Any:
         _, gains = law_and_gains(policy)
         tuned = hashlib.sha256(data.tuned_gains_file().read_bytes()).hexdigest() if gains == "tuned" else None
         return {"law": policy, "tuned_gains": tuned}
+    if callable(getattr(policy, "cache_identity", None)):
+        return policy.cache_identity()
     if isinstance(policy, AgentPolicy):
         path = pathlib.Path(policy.path)
         files = [path, path.parent / "vecnormalize.pkl", path.parent / "training_record.json"]

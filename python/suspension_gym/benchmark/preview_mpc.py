@@ -88,6 +88,20 @@ def episode(
     }
 
 
+class PreviewMpcReference:
+    """``preview_mpc`` as a policy of the benchmark (:func:`suspension_gym.benchmark.evaluate`
+    steps the actions it plans per episode with :func:`episode`)."""
+
+    name = "preview_mpc"
+
+    def plan(self, env_id: str, env_kwargs: Mapping[str, Any], seeds: Sequence[int]) -> np.ndarray:
+        return np.stack([episode(env_id, env_kwargs, seed)["actions"] for seed in seeds])
+
+    def cache_identity(self) -> dict[str, Any]:
+        """What determines its actions beside the code and the episodes: its optimiser's settings."""
+        return {"reference": self.name, "horizon_s": HORIZON_SECONDS, "first": FIRST_WINDOW_OPTIONS, "later": WINDOW_OPTIONS}
+
+
 def evaluate_mpc(env_id: str, env_kwargs: Mapping[str, Any], seeds: Sequence[int], **options: Any) -> dict[str, Any]:
     """``preview_mpc`` on each seed's episode, its actions replayed through the environment:
     what :func:`suspension_gym.benchmark.evaluate` returns (``return`` and the metrics per seed),
