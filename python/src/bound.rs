@@ -189,11 +189,19 @@ impl PreviewMpc {
     fn new(
         py: Python<'_>,
         model: &str,
-        seed: u64,
-        horizon: usize,
+        seed: i64,
+        horizon: i64,
         wheelbase_memory: bool,
         env_kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        let seed = u64::try_from(seed).map_err(|_| {
+            PyValueError::new_err(format!("invalid `seed`: must be >= 0, got {seed}"))
+        })?;
+        let horizon = usize::try_from(horizon).map_err(|_| {
+            PyValueError::new_err(format!(
+                "invalid `horizon`: must be at least 1 control step, got {horizon}"
+            ))
+        })?;
         let settings = EnvConfig::from_keywords(
             model_kind(model)?,
             EnvKind::Single,
@@ -263,6 +271,12 @@ impl PreviewMpc {
     fn advance(&mut self, action: &Bound<'_, PyAny>) -> PyResult<f64> {
         read_f64(action, "action", self.mpc.n_dampers(), &mut self.actions)?;
         self.mpc.advance(&self.actions).map_err(value_error)
+    }
+
+    /// Whether the plant's state became non-finite (the episode ended, as the environment's).
+    #[getter]
+    fn terminated(&self) -> bool {
+        self.mpc.result().terminated
     }
 
     /// The return of the steps applied so far.

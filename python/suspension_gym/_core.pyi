@@ -340,6 +340,9 @@ class PreviewMpc:
     def advance(self, action: Any) -> float:
         """Apply ``action`` (one per damper) for one control step; its reward."""
     @property
+    def terminated(self) -> bool:
+        """Whether the plant's state became non-finite (the episode ended, as the environment's)."""
+    @property
     def episode_return(self) -> float:
         """The return of the steps applied so far."""
     def rewards(self) -> _F64:

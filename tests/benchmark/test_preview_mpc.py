@@ -22,7 +22,8 @@ def test_a_preview_as_long_as_the_episode_reproduces_the_clairvoyant_bound(env_i
     bound = clairvoyant_bound(env_id, SHORT, seeds)["return"]
     # 20 m ahead at 60 km/h: 1.2 s, beyond the episode's end from the first step.
     mpc = preview_mpc.evaluate_mpc(env_id, {**SHORT, "preview_distance": 20.0}, seeds)
-    assert mpc["return"][0] >= bound[0] * 1.005, (mpc["return"], bound)
+    # The bar is 0.5 %; measured here: 4e-9 (half), 6e-11 (quarter), 5e-6 (full car).
+    assert mpc["return"][0] >= bound[0] * (1 + 1e-4), (mpc["return"], bound)
     # Its actions replayed through the environment score the plant's return (float32 state).
     np.testing.assert_allclose(mpc["return"], mpc["plant_return"], rtol=1e-5)
 
@@ -49,6 +50,10 @@ def test_bad_input_names_the_parameter():
         _core.PreviewMpc("half", 0, 10, damper_model="mr")
     with pytest.raises(ValueError, match="horizon"):
         _core.PreviewMpc("half", 0, 0)
+    with pytest.raises(ValueError, match="horizon"):
+        _core.PreviewMpc("half", 0, -3)
+    with pytest.raises(ValueError, match="seed"):
+        _core.PreviewMpc("half", -1, 10)
     mpc = _core.PreviewMpc("half", 0, 10, episode_duration=0.02)
     with pytest.raises(ValueError, match="actions"):
         mpc.window_return_and_gradient(np.zeros((3, 2)))

@@ -4,10 +4,15 @@
 //!
 //! The road the window sees, per wheel at each stage time: where the wheel has not yet reached
 //! the front wheel's current position, the true road (it was seen on the way; the half car's
-//! rear between the axles); up to the last preview sample ahead of the front wheel, the true road
-//! plus the preview's noise (one deviate per sample and control step, linear between the
-//! samples, zero under the front wheel); beyond, the height at the last sample held (the
-//! conditional mean of a road whose height is integrated white noise, ISO 8608 with waviness 2).
+//! rear between the axles; without `wheelbase_memory` the straight line from the road under the
+//! rear wheel now to the road under the front one); up to the last preview sample ahead of the
+//! front wheel, the true road plus the preview's noise (one deviate per sample and control step,
+//! linear between the samples, zero under the front wheel); beyond, the height at the last
+//! sample held (the conditional mean of a road whose height is integrated white noise, ISO 8608
+//! with waviness 2). Between the samples the window has the true road, not the line between
+//! them: the samples of earlier steps, taken at other offsets as the car moves (v dt is not a
+//! multiple of the spacing), give a controller that keeps them the road far finer than one
+//! step's samples do; the noise is the current step's alone.
 //! The optimiser (SciPy's L-BFGS-B, in Python) sees only the window's return and gradient; the
 //! plant advances by the first action.
 
@@ -36,8 +41,8 @@ pub struct PreviewSight {
     /// Control steps of the window (fewer near the episode's end).
     pub horizon: usize,
     /// Whether the rear wheels' road between the axles is known (the front wheels drove over
-    /// it: a controller with memory knows it); else a rear wheel's road is held at its height
-    /// now, as the front's is beyond the preview.
+    /// it: a controller with memory knows it); else it is the conditional mean between what is
+    /// known, linear from the road under the rear wheel now to the road under the front one.
     pub wheelbase_memory: bool,
 }
 
@@ -168,6 +173,12 @@ impl<const W: usize, const S: usize> Receding<W, S> {
             }
         }
         let now = self.step as f64 * substeps as f64 * dt;
+        // The road under each wheel now, and under the front wheel of each wheel's track.
+        let current = self.truth[self.step * per_step];
+        let front_now: [f64; W] = std::array::from_fn(|w| {
+            let front = (0..W).find(|&f| self.lag[f] == 0.0 && self.track[f] == self.track[w]);
+            current[front.unwrap_or(w)]
+        });
         let mut road = Vec::with_capacity(horizon * per_step);
         for k in 0..horizon {
             for q in 0..per_step {
@@ -177,11 +188,13 @@ impl<const W: usize, const S: usize> Receding<W, S> {
                     // How far ahead of the front wheel's current position wheel w is at t.
                     let ahead = speed * (t - now) - self.lag[w];
                     if ahead <= 0.0 {
-                        if self.sight.wheelbase_memory || t == now {
+                        if self.sight.wheelbase_memory || self.lag[w] == 0.0 {
                             return truth[w];
                         }
-                        // Unknown: held at the wheel's road now.
-                        return self.truth[self.step * per_step][w];
+                        // Not remembered: the conditional mean between what is known, the
+                        // road under this wheel now and under its track's front wheel now.
+                        let along = (ahead + self.lag[w]) / self.lag[w];
+                        return current[w] + along * (front_now[w] - current[w]);
                     }
                     let track = self.track[w];
                     if ahead <= seen {
@@ -209,7 +222,7 @@ impl<const W: usize, const S: usize> Receding<W, S> {
 
     /// Advance the plant by `action` (one per damper), and see the next window.
     fn advance(&mut self, action: &[f64]) -> Result<f64> {
-        if self.step >= self.steps {
+        if self.step >= self.steps || self.result.terminated {
             return Err(Error::invalid("action", "the episode has ended"));
         }
         let per_step = self.per_step();
@@ -513,5 +526,39 @@ mod tests {
         assert!(squares.1 >= 3, "{squares:?}");
         let std = (squares.0 / squares.1 as f64).sqrt();
         assert!(std > 0.001 && std < 0.012, "{std}");
+    }
+
+    /// Without the wheelbase's memory and without preview the window knows the roads under
+    /// the wheels now and nothing else: the rear's the straight line to the front's, reached
+    /// when the rear gets there, then held with the front's; no future height enters.
+    #[test]
+    fn without_memory_the_rear_sees_the_line_to_the_front_wheel_and_nothing_ahead() {
+        let plain = config(ModelKind::Half, &[]);
+        let sight = PreviewSight {
+            wheelbase_memory: false,
+            ..PreviewSight::of(&plain, 40)
+        };
+        let mut mpc = Receding::<2, 8>::new(plain, 9, sight).unwrap();
+        for _ in 0..3 {
+            mpc.advance(&[1000.0, 1000.0]).unwrap();
+        }
+        let per = mpc.per_step();
+        let now = mpc.truth[mpc.step * per];
+        let (half, speed, lag) = (mpc.plant.dt * 0.5, mpc.plant.speed, mpc.lag[1]);
+        for (i, seen) in mpc.window.road.iter().enumerate() {
+            let t = ((i / per) * 2 * mpc.plant.substeps + i % per) as f64 * half;
+            assert_eq!(seen[0], now[0], "the front is held at {i}");
+            let expected = if speed * t <= lag {
+                now[1] + speed * t / lag * (now[0] - now[1])
+            } else {
+                now[0]
+            };
+            assert!(
+                (seen[1] - expected).abs() < 1e-15,
+                "rear at {i}: {} vs {expected}",
+                seen[1]
+            );
+        }
+        assert!(mpc.window.road.len() > 20 * per && lag / speed < 0.2);
     }
 }

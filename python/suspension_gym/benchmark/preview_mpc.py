@@ -78,6 +78,11 @@ def episode(
             action = plan[0].astype(np.float32)
             applied.append(action)
             mpc.advance(action)
+            if mpc.terminated:
+                # A non-finite state ends the episode, as it ends the environment's: the rest
+                # of the actions are never stepped.
+                applied += [action] * (mpc.steps - mpc.step)
+                break
             plan = np.concatenate([plan[1:], plan[-1:]])
     return {
         "return": mpc.episode_return,
