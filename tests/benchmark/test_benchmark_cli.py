@@ -254,6 +254,16 @@ def test_a_preview_benchmark_runs_the_preview_law_and_says_so(tmp_path):
     assert rows["clipped_preview_lqr"] > plain["clipped_lqr"]
 
 
+def test_agents_without_the_preview_are_left_out_of_a_preview_benchmark_or_refused(agents, tmp_path, capsys):
+    argv = ["--quick", "--no-plots", "--no-robustness", "--no-bound", "--duration", "0.5", "--preview-distance", "5"]
+    assert benchmark.main([*argv, "--policies", "passive", "--out", str(tmp_path / "shipped")]) == 0
+    err = capsys.readouterr().err
+    if benchmark.find_shipped_agent() is not None:
+        assert "not including the shipped agent" in err and "with preview_distance=5.0 the env gives" in err
+    err = _refused([*argv, "--agent", str(agents / "half"), "--out", str(tmp_path / "mine")], capsys)
+    assert "cannot benchmark" in err and "preview_distance=5.0" in err and "Traceback" not in err
+
+
 def test_an_invalid_road_class_is_a_usage_error_on_the_command_line(tmp_path):
     run = subprocess.run(
         [sys.executable, "-m", "suspension_gym.benchmark", "--quick", "--classes", "Z", "--out", str(tmp_path / "out")],

@@ -170,6 +170,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_fits(agent: AgentPolicy, suite: Suite) -> None:
+    """ValueError unless `agent` acts in the suite's environment, its keywords (a preview adds
+    observations) included."""
+    kwargs = agent.env_kwargs_for(suite.env_id)
+    if suite.env_kwargs:
+        env: Any = gym.make(suite.env_id, disable_env_checker=True, **{**suite.env_kwargs, **kwargs})
+        size = env.observation_space.shape[0]
+        env.close()
+        if size != agent.observation_dim:
+            extra = ", ".join(f"{k}={v!r}" for k, v in suite.env_kwargs.items())
+            raise ValueError(
+                f"agent {agent.name!r} takes {agent.observation_dim} observations, but with {extra} the env gives {size}"
+            )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -243,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         for path in args.agent:
             try:
                 agent = load_agent(path)
-                agent.env_kwargs_for(suite.env_id)
+                _check_fits(agent, suite)
             except (ValueError, ImportError) as error:
                 parser.error(f"argument --agent: cannot benchmark {path} on the {suite.model_name}: {error}")
             _add_agent(policies, agent, path)
@@ -258,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         for shipped in shipped_agents:
             try:
                 agent = load_agent(shipped)
-                agent.env_kwargs_for(suite.env_id)
+                _check_fits(agent, suite)
             except (ValueError, ImportError) as error:
                 print(f"benchmark: not including the shipped agent {shipped}: {error}", file=sys.stderr)
             else:
