@@ -191,7 +191,16 @@ def test_the_preview_law_is_tuned_on_a_preview_and_says_so(tmp_path):
     entry = json.loads(out.read_text())["entries"][0]
     record = entry["laws"]["clipped_preview_lqr"]
     assert record["env_kwargs"] == {"preview_distance": 5.0, "preview_noise": 0.005}
-    assert entry["recipe"]["env_kwargs"] == record["env_kwargs"]
+    assert record["recipe"]["env_kwargs"] == record["env_kwargs"] and "--preview-distance" in record["recipe"]["command"]
+    # A preview run records its recipe with its laws and leaves the entry's (the first run's) alone.
+    assert tune.main([*argv[:-2], "--out", str(out), "--laws", "clipped_preview_lqr"]) == 0
+    entry = json.loads(out.read_text())["entries"][0]
+    assert entry["recipe"]["laws_last_tuned"] == ["clipped_preview_lqr"]
+    plain = [a for a in argv if a not in ("--preview-distance", "5", "--preview-noise", "0.005")]
+    assert tune.main([*plain, "--laws", "passive"]) == 0
+    entry = json.loads(out.read_text())["entries"][0]
+    assert entry["recipe"]["laws_last_tuned"] == ["passive"] and "env_kwargs" not in entry["recipe"]
+    assert entry["laws"]["clipped_preview_lqr"]["recipe"]["env_kwargs"] == {"preview_distance": 5.0, "preview_noise": 0.005}
     assert set(record["gains"]) == set(baselines.law_gains("clipped_preview_lqr", "quarter"))
     env = gym.make(QUARTER_CAR_ID, observation_mode="full", preview_distance=5.0)
     assert baselines.make("clipped_preview_lqr", env, gains="tuned", gains_file=out).params == record["gains"]

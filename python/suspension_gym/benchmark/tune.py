@@ -386,23 +386,33 @@ def run(recipe: Recipe, laws: Sequence[str], out: pathlib.Path, command: str, jo
     if entry is None:
         entry = {"model": recipe.model, "preset": recipe.preset, "reward_weights": weights, "laws": {}}
         data["entries"].append(entry)
+    run_record = {
+        "command": command,
+        **recipe.describe(),
+        "laws_last_tuned": list(laws),
+        "wall_time_s": round(wall, 1),
+        "jobs": jobs,
+    }
     entry.update(
         {
             "preset": recipe.preset,
             "env_id": recipe.env_id,
             "vehicle_params": dict(facts["params"]),
             "env": {"control_dt": facts["control_dt"], "travel_limit": facts["travel_limit"]},
-            "recipe": {
-                "command": command,
-                **recipe.describe(),
-                "laws_last_tuned": list(laws),
-                "wall_time_s": round(wall, 1),
-                "jobs": jobs,
-            },
-            "versions": versions(),
-            "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }
     )
+    if recipe.env_kwargs:
+        # Tuned in other conditions than the entry's (e.g. with a preview): the recipe is the laws' own.
+        for name in laws:
+            records[name]["recipe"] = run_record
+    if not recipe.env_kwargs or "recipe" not in entry:
+        entry.update(
+            {
+                "recipe": run_record,
+                "versions": versions(),
+                "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            }
+        )
     merged = {**entry.get("laws", {}), **records}
     entry["laws"] = {name: merged[name] for name in baselines.NAMES if name in merged}
     out.parent.mkdir(parents=True, exist_ok=True)
