@@ -39,13 +39,14 @@ def test_with_no_preview_it_is_the_clipped_lqr_exactly(model):
     np.testing.assert_array_equal(design["gain"], baselines.lqr_gain(model))
 
 
-def linear_active_cost(scale: float, seed: int = 0) -> float:
+def linear_active_cost(scale: float, seed: int = 0, design: dict | None = None) -> float:
     """The design cost per second (heave, pitch, tyre and travel terms at the default weights, plus
     the force's) of the linear active half car under ``u = -K x_dev - scale G p`` on a random
     road whose height is integrated white noise sampled every spacing and linear between: the
     process the design assumes (the rear's road follows the front's a wheelbase later)."""
     speed, spacing, samples, dt = 20.0, 0.25, 40, 0.0025
-    design = baselines.preview_lqr_design("half", speed=speed, preview_spacing=spacing, preview_samples=samples)
+    if design is None:
+        design = baselines.preview_lqr_design("half", speed=speed, preview_spacing=spacing, preview_samples=samples)
     k, g = design["gain"], design["preview_gain"]
     a, b, c, d, outputs = _core.linear_model("half", None, 0.1)
     e = _core.road_input("half")
@@ -87,10 +88,19 @@ def linear_active_cost(scale: float, seed: int = 0) -> float:
     return total / duration
 
 
-def test_the_preview_gain_is_the_best_of_its_scale_on_the_linear_active_car():
+def test_the_preview_gain_is_the_best_of_its_scale_on_the_linear_active_car(monkeypatch):
     costs = {s: linear_active_cost(s) for s in (0.0, 0.8, 1.0, 1.25)}
     assert costs[1.0] < 0.8 * costs[0.0], costs
     assert costs[1.0] < costs[0.8] and costs[1.0] < costs[1.25], costs
+    # The rear's gains are timed by the wheelbase: designed for a rear wheel twice as far back,
+    # or at the front axle, the law does worse.
+    true_lags = baselines.wheel_lags
+    for factor in (0.0, 2.0):
+        monkeypatch.setattr(
+            baselines, "wheel_lags", lambda m, p, f=factor: ([x * f for x in true_lags(m, p)[0]], true_lags(m, p)[1])
+        )
+        wrong = baselines.preview_lqr_design("half", speed=20.0, preview_spacing=0.25, preview_samples=40)
+        assert linear_active_cost(1.0, design=wrong) > 1.01 * costs[1.0], factor
 
 
 @pytest.mark.parametrize("env_id", [HALF_CAR_ID, FULL_CAR_ID])
