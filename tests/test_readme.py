@@ -144,11 +144,12 @@ def test_the_value_of_preview_the_readme_and_the_docs_state_is_the_recorded_one(
     with open(ROOT / "baselines" / "results" / "preview" / "preview.csv") as f:
         rows = list(csv.DictReader(f))
 
-    def gap(policy, seconds=0.0, noise=0.0):
+    def gap(policy, seconds=0.0, noise=0.0, iso=False):
         values = [
             float(r["gap_closed"])
             for r in rows
             if (r["policy"], float(r["preview_s"]), float(r["noise_m"])) == (policy, seconds, noise)
+            and (r["condition"].startswith("ISO") or not iso)
         ]
         return f"{100 * sum(values) / len(values):.1f} %"
 
@@ -163,7 +164,9 @@ def test_the_value_of_preview_the_readme_and_the_docs_state_is_the_recorded_one(
         f"it stops at {gap('preview_mpc', 1.0, 0.005)}",
         f"{gap('clipped_preview_lqr')} to {gap('clipped_preview_lqr', 1.0)}",
         f"({gap('clipped_preview_lqr', 1.0, 0.005)} with the noise)",
-        f"tuned clipped LQR ({gap('clipped_lqr:tuned')}) and LQG ({gap('clipped_lqg:tuned')})",
-        f"forgets the road between the axles closes {gap('preview_mpc:no_wheelbase_memory')}",
+        f"tuned clipped LQR ({gap('clipped_lqr:tuned', iso=True)}) and LQG ({gap('clipped_lqg:tuned', iso=True)})",
+        f"closes {gap('preview_mpc:no_wheelbase_memory', iso=True)}.",
+        f"takes the MPC from {gap('preview_mpc:no_wheelbase_memory', iso=True)} to {gap('preview_mpc', iso=True)}",
+        f"({gap('preview_mpc', 1.0, 0.005, iso=True)})",
     ):
         assert claim in docs, claim

@@ -185,6 +185,12 @@ def report(rows: list[dict[str, Any]], suite: Suite, minutes: float | None, plot
     """``preview.md``: the table, the MPC's cost and the study's."""
     mpc_seconds = [r["seconds"] for r in rows if r["policy"].startswith("preview_mpc")]
     took = TOOK.format(minutes) if minutes is not None else ""
+    parts = {
+        "All episodes": rows,
+        "The ISO 8608 roads alone": [r for r in rows if r["condition"].startswith("ISO")],
+        "The bump alone": [r for r in rows if r["condition"].startswith("bump")],
+    }
+    sections = "".join(f"{title}:\n\n{table(part)}\n\n" for title, part in parts.items() if part)
     figure = "![Gap closed against preview time](preview.png)\n\n" if plotted else ""
     return (
         f"# What road preview is worth\n\nSuite: {suite.describe()}. Gap closed = (R - R_passive) / (R_bound - R_passive) "
@@ -193,7 +199,7 @@ def report(rows: list[dict[str, Any]], suite: Suite, minutes: float | None, plot
         "`clipped_preview_lqr` at the thesis' weights; `preview_mpc` plans the preview time and at least 1 s "
         f"(`{NO_MEMORY}`: without preview and forgetting the road between the axles). "
         "Made by `python -m suspension_gym.benchmark.preview_value`.\n\n"
-        f"{figure}{table(rows)}\n\npreview_mpc costs {np.median(mpc_seconds):.1f} s of one core per episode (median; at most "
+        f"{figure}{sections}preview_mpc costs {np.median(mpc_seconds):.1f} s of one core per episode (median; at most "
         f"{np.max(mpc_seconds):.1f} s) for {suite.episode_duration:g} s of driving.{took}\n"
     )
 
