@@ -34,6 +34,9 @@ def test_with_no_preview_it_is_the_clipped_lqr_exactly(model):
     kwargs = {"observation_mode": "full", "road_class": "D", "episode_duration": 1.0}
     preview = episode_actions(env_id, kwargs, "clipped_preview_lqr", 3)
     np.testing.assert_array_equal(preview, episode_actions(env_id, kwargs, "clipped_lqr", 3))
+    # Partial parameter overrides keep the preset's wheelbase.
+    partial = baselines.preview_lqr_design("half", {"sprung_mass": 730.0}, preview_samples=4)["preview_gain"]
+    np.testing.assert_array_equal(partial, baselines.preview_lqr_design("half", preview_samples=4)["preview_gain"])
     design = baselines.preview_lqr_design(model, preview_samples=0)
     assert design["preview_gain"].shape == (preview.shape[1], 0)
     np.testing.assert_array_equal(design["gain"], baselines.lqr_gain(model))

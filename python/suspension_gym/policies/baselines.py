@@ -304,8 +304,8 @@ def preview_lqr_design(
     design = _riccati(model, params, weights, travel_limit, force_weight)
     a, b, p, gain = design["a"], design["b"], design["p"], design["gain"]
     n = int(preview_samples)
-    full_params = _core.vehicle_params(model) if params is None else params
-    lags, tracks = wheel_lags(model, full_params)
+    # The preset's parameters with `params`' overrides (the wheelbase may be the preset's).
+    lags, tracks = wheel_lags(model, _core.vehicle_params(model, None, params))
     wheels = b.shape[1]
     n_tracks = max(tracks) + 1
     preview_gain = np.zeros((wheels, n_tracks * n))
