@@ -50,6 +50,7 @@ def episode(
     kwargs = _engine_kwargs(env_kwargs)
     env: Any = gym.make(env_id, disable_env_checker=True, **kwargs)
     horizon = horizon_steps(env) if horizon is None else int(horizon)
+    env.close()
     mpc = _core.PreviewMpc(model_of(env_id), int(seed), horizon, wheelbase_memory, **kwargs)
     low, high = mpc.action_bounds()
     began = time.thread_time()
