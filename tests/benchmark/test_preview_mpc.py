@@ -39,6 +39,14 @@ def test_without_preview_it_is_at_least_the_clipped_lqr_and_below_the_bound():
     assert np.all(mpc["seconds"] > 0) and np.all(mpc["evaluations"] >= 80)
 
 
+def test_the_robustness_section_leaves_the_planning_reference_out():
+    from suspension_gym.benchmark import robustness
+
+    chosen = robustness.policies_of({"passive": "passive", "preview_mpc": preview_mpc.PreviewMpcReference()}, ":tuned")
+    # Noise, delay and lag are nothing to a plan made on the exact state; the MR damper it refuses.
+    assert list(chosen) == ["passive"]
+
+
 def test_the_window_is_the_preview_and_at_least_a_second():
     env = gym.make(HALF_CAR_ID, preview_distance=50.0, speed_kmh=90.0)
     assert preview_mpc.horizon_steps(env) == 200

@@ -138,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--no-preview-mpc",
         action="store_true",
-        help="with a preview, leave out preview_mpc (the receding-horizon reference: about 0.7 s of CPU per s of driving)",
+        help="with a preview, leave out preview_mpc (the receding-horizon reference: about 0.75 s of CPU per s of driving)",
     )
     parser.add_argument("--no-plots", action="store_true", help="tables only")
     parser.add_argument(

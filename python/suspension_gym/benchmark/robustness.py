@@ -146,14 +146,21 @@ def conditions(suite: Any) -> list[Any]:
 
 def policies_of(policies: Mapping[str, Any], tuned_suffix: str) -> dict[str, Any]:
     """The benchmark's policies the section runs: passive, each law once (at its tuned gains where
-    the run has them, else at the thesis'), and every agent."""
+    the run has them, else at the thesis'), and every agent (not the references that plan their
+    episodes with the exact state, ``preview_mpc``: a sensor's noise or delay is nothing to them)."""
     laws = {name: policy for name, policy in policies.items() if isinstance(policy, str)}
     chosen: dict[str, Any] = {}
     for name, policy in laws.items():
         base = name.removesuffix(tuned_suffix)
         if name.endswith(tuned_suffix) or base + tuned_suffix not in laws or base == "passive":
             chosen[name] = policy
-    chosen.update({name: policy for name, policy in policies.items() if not isinstance(policy, str)})
+    chosen.update(
+        {
+            name: policy
+            for name, policy in policies.items()
+            if not isinstance(policy, str) and not callable(getattr(policy, "plan", None))
+        }
+    )
     return chosen
 
 
