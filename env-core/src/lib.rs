@@ -25,8 +25,7 @@ pub mod vehicle;
 
 pub use control::lqg::{ClippedLqg, SensorModel, sensor_model_of, sensor_names};
 pub use control::lqr::{
-    ClippedLqr, ClippedPreviewLqr, linear_model, linear_model_of, output_names, road_input,
-    road_input_of,
+    ClippedLqr, ClippedPreviewLqr, linear_model, linear_model_of, output_names,
 };
 pub use control::policy::{ObservationPolicy, PolicyLaw, PolicySetup, gain_names, law_constants};
 pub use control::{

@@ -141,6 +141,19 @@ pub fn array<'py>(py: Python<'py>, data: Vec<f64>) -> Bound<'py, PyArray1<f64>> 
     PyArray1::from_vec(py, data)
 }
 
+/// A matrix as a float64 array of its shape.
+pub fn matrix<'py>(
+    py: Python<'py>,
+    m: &env_core::nalgebra::DMatrix<f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (rows, columns) = m.shape();
+    // nalgebra stores column-major; numpy's default is row-major.
+    let row_major: Vec<f64> = (0..rows)
+        .flat_map(|i| (0..columns).map(move |j| m[(i, j)]))
+        .collect();
+    Ok(array(py, row_major).reshape([rows, columns])?.into_any())
+}
+
 /// `data` (rows of `wheels` values) as a (rows, wheels) float64 array.
 pub fn per_wheel<'py>(
     py: Python<'py>,

@@ -1,11 +1,10 @@
 //! The linear model with the road as input and the sensors as outputs, on which the clipped
 //! LQG's Kalman filter is designed (with scipy, in Python).
 
-use numpy::PyArrayMethods;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{array, model_kind, params_from, value_error};
+use crate::convert::{matrix, model_kind, params_from, value_error};
 
 /// The sensor model of a vehicle (see env_core::control::lqg::SensorModel): a dict with
 /// `a`, `b`, `g`, `c`, `d`, `h`, `e` (numpy arrays) and `sensor_names`, where
@@ -20,16 +19,8 @@ pub fn sensor_model<'py>(
     let kind = model_kind(model)?;
     let params = params_from(kind, None, params)?;
     let m = env_core::sensor_model_of(&params).map_err(value_error)?;
-    let to_numpy = |m: &env_core::nalgebra::DMatrix<f64>| -> PyResult<Bound<'py, PyAny>> {
-        let (r, c) = m.shape();
-        let row_major: Vec<f64> = (0..r)
-            .flat_map(|i| (0..c).map(move |j| (i, j)))
-            .map(|(i, j)| m[(i, j)])
-            .collect();
-        Ok(array(py, row_major).reshape([r, c])?.into_any())
-    };
     let d = PyDict::new(py);
-    for (name, matrix) in [
+    for (name, value) in [
         ("a", &m.a),
         ("b", &m.b),
         ("g", &m.g),
@@ -38,7 +29,7 @@ pub fn sensor_model<'py>(
         ("h", &m.h),
         ("e", &m.e),
     ] {
-        d.set_item(name, to_numpy(matrix)?)?;
+        d.set_item(name, matrix(py, value)?)?;
     }
     d.set_item("sensor_names", env_core::sensor_names(kind))?;
     Ok(d)

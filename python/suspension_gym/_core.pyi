@@ -26,7 +26,6 @@ __all__ = [
     "iso8608_profile",
     "class_gd_n0",
     "linear_model",
-    "road_input",
     "sensor_model",
     "default_reward_weights",
     "vehicle_params",
@@ -367,11 +366,6 @@ def linear_model(
 ) -> tuple[_F64, _F64, _F64, _F64, list[str]]:
     """The linear active suspension the clipped LQR is designed on: ``(A, B, C, D,
     output_names)`` with dx/dt = A x + B u and cost outputs y = C x + D u."""
-
-def road_input(model: str, params: dict[str, float] | None = None) -> _F64:
-    """The road's input matrix E (state length x wheels) of the design model: with x_dev the
-    deviation from the static equilibrium on the road under the tyres,
-    dx_dev/dt = A x_dev + B u + E dr/dt."""
 
 def sensor_model(model: str, params: dict[str, float] | None = None) -> dict[str, Any]:
     """The linear model with the road as input and the sensors as outputs, which the clipped

@@ -52,7 +52,7 @@ def linear_active_cost(scale: float, seed: int = 0, design: dict | None = None) 
         design = baselines.preview_lqr_design("half", speed=speed, preview_spacing=spacing, preview_samples=samples)
     k, g = design["gain"], design["preview_gain"]
     a, b, c, d, outputs = _core.linear_model("half", None, 0.1)
-    e = _core.road_input("half")
+    e = -_core.sensor_model("half")["e"]
     weights = _core.default_reward_weights("half")
     q = np.array(
         [

@@ -111,40 +111,6 @@ pub fn linear_model<const W: usize, const S: usize>(car: &Vehicle<W, S>) -> Stat
     (a, b, c, dmat)
 }
 
-/// The road's input to the deviation from equilibrium, `E` (S x W): with `x_dev = x - x_eq(r)`
-/// the deviation from the static equilibrium on the road heights `r` under the tyres,
-/// `dx_dev/dt = A x_dev + B u + E dr/dt` for the (A, B) of [`linear_model`], because
-/// `A x_eq(r) + G r` is constant (equilibrium) and so `E = -d x_eq / d r`, read off
-/// [`Vehicle::equilibrium_on`] (linear in the road). The preview LQR's disturbance matrix.
-pub fn road_input<const W: usize, const S: usize>(car: &Vehicle<W, S>) -> DMatrix<f64> {
-    let base = car.equilibrium_on(&[0.0; W]);
-    let mut e = DMatrix::zeros(S, W);
-    for w in 0..W {
-        let mut road = [0.0; W];
-        road[w] = 1.0;
-        let moved = car.equilibrium_on(&road);
-        for i in 0..S {
-            e[(i, w)] = -(moved[i] - base[i]);
-        }
-    }
-    e
-}
-
-/// [`road_input`] of the design model of `params` ([`linear_model_of`]'s).
-pub fn road_input_of(params: &VehicleParams) -> Result<DMatrix<f64>> {
-    struct Design<'a>(&'a VehicleParams);
-    impl ModelVisitor for Design<'_> {
-        type Output = Result<DMatrix<f64>>;
-        fn visit<const W: usize, const S: usize>(self) -> Self::Output {
-            Ok(road_input(&Vehicle::<W, S>::new(
-                self.0,
-                ModelOptions::linear(),
-            )?))
-        }
-    }
-    params.model.dispatch(Design(params))
-}
-
 /// A state-feedback gain applied semi-actively.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClippedLqr {
@@ -354,30 +320,6 @@ mod tests {
             }
         }
         assert!(ClippedLqr::new(vec![1.0; 3], 2, 8).is_err());
-    }
-
-    /// E is -d x_eq / d r: the equilibrium on a raised road is -E r, and the car is at rest
-    /// there (so `A x_eq(r) + G r` is the rest's constant, and d x_dev / dt = A x_dev + B u + E dr/dt).
-    #[test]
-    fn road_input_is_the_equilibrium_shift() {
-        let car = HalfCar::new(&VehicleParams::thesis_half(), ModelOptions::linear()).unwrap();
-        let e = road_input(&car);
-        for w in 0..2 {
-            let mut road = [0.0; 2];
-            road[w] = 0.01;
-            let x = car.equilibrium_on(&road);
-            // The equilibrium shift is -E r: heave and the wheel's height follow the road.
-            for i in 0..8 {
-                assert!((x[i] + e[(i, w)] * 0.01).abs() < 1e-15, "{i}");
-            }
-            let (ds, _) = car.eval(&x, &[0.0; 2], &road);
-            let ds0 = car.eval(&[0.0; 8], &[0.0; 2], &[0.0; 2]).0;
-            assert!(ds.iter().zip(ds0).all(|(d, d0)| (d - d0).abs() < 1e-9));
-        }
-        assert!(
-            (e[(4, 0)] + 1.0).abs() < 1e-12,
-            "the front wheel rides on its road"
-        );
     }
 
     #[test]

@@ -282,7 +282,8 @@ def preview_lqr_design(
     the heights at 1, 2, ... ``preview_samples`` spacings ahead of its front wheel, relative to
     the road under it) at ``speed`` (m/s).
 
-    Hac (1992), continuous time: with ``E`` the road's input (:func:`_core.road_input`),
+    Hac (1992), continuous time: with ``E = -d x_eq / d r`` the road's input to the deviation
+    from equilibrium (``dx_dev/dt = A x_dev + B u + E dr/dt``; ``-_core.sensor_model(...)["e"]``),
     ``A_c = A - B K`` and ``P`` :func:`lqr_gain`'s Riccati solution, the optimal force for a
     known road velocity ``w_j(t + tau)`` at wheel j is ``-K x - R^-1 B' s`` with
     ``s = sum_j int_0^inf exp(A_c' tau) P E_j w_j(t + tau) dtau``. The road is linear between
@@ -311,7 +312,8 @@ def preview_lqr_design(
     preview_gain = np.zeros((wheels, n_tracks * n))
     if n:
         closed_t = (a - b @ gain).T
-        road = _core.road_input(model, params)
+        # The deviation x - x_eq(r) moves with the road as -d x_eq / d r times its velocity.
+        road = -_core.sensor_model(model, params)["e"]
         # R^-1 B' (A_c')^-1: int_t0^t1 exp(A_c' tau) dtau = (A_c')^-1 (exp(A_c' t1) - exp(A_c' t0)).
         front = np.linalg.solve(design["r"], b.T) @ np.linalg.inv(closed_t)
         step = expm(closed_t * preview_spacing / speed)
