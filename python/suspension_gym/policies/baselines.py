@@ -602,8 +602,9 @@ class Policy:
             weights = dict(rest.get("weights") or facts["reward_weights"])
             weights.update({t: float(rest[f"weight_{t}"]) for t in terms if f"weight_{t}" in rest})
             force_weight = float(rest.get("force_weight", REGISTRY[name]["parameters"]["force_weight"]))
-            gain = lqr_gain(self.model, facts["params"], weights, facts["travel_limit"], force_weight)
-            if name == "clipped_preview_lqr":
+            if name != "clipped_preview_lqr":
+                gain = lqr_gain(self.model, facts["params"], weights, facts["travel_limit"], force_weight)
+            else:  # its design solves the same Riccati equation once for both gains
                 tracks = 2 if any(n.startswith("preview_right_") for n in self.observation_names) else 1
                 samples = sum(n.startswith("preview_") for n in self.observation_names) // tracks
                 low, high = facts["speed_range"]
