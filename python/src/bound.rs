@@ -23,28 +23,15 @@ pub struct ClairvoyantEpisode {
 impl ClairvoyantEpisode {
     /// Copy `actions` (any shape holding steps x dampers float64 values) into `self.actions`.
     fn read(&mut self, actions: &Bound<'_, PyAny>) -> PyResult<()> {
-        let expected = self.episode.steps() * self.episode.n_dampers();
-        let numpy = PyModule::import(actions.py(), "numpy")?;
-        let as_array = numpy
-            .call_method1("ascontiguousarray", (actions, "float64"))
-            .map_err(|e| {
-                PyValueError::new_err(format!(
-                    "invalid `actions`: must be an array of real numbers ({e})"
-                ))
-            })?;
-        let array = as_array.cast::<numpy::PyArrayDyn<f64>>()?;
-        if array.len() != expected {
-            return Err(PyValueError::new_err(format!(
-                "invalid `actions`: must hold steps x dampers = {} x {} values, got shape {:?}",
-                self.episode.steps(),
-                self.episode.n_dampers(),
-                array.shape()
-            )));
-        }
-        let view = array.readonly();
-        self.actions.clear();
-        self.actions.extend_from_slice(view.as_slice()?);
-        Ok(())
+        let (steps, dampers) = (self.episode.steps(), self.episode.n_dampers());
+        let count = format!("steps x dampers = {steps} x {dampers}");
+        read_f64(
+            actions,
+            "actions",
+            steps * dampers,
+            &count,
+            &mut self.actions,
+        )
     }
 }
 
@@ -155,11 +142,13 @@ pub struct PreviewMpc {
     actions: Vec<f64>,
 }
 
-/// `values` (any array of real numbers) as float64s, `expected` of them, into `out`.
+/// `values` (any array of real numbers) as float64s, `expected` of them (`count` says how
+/// many in the error), into `out`; a ValueError naming `name` otherwise.
 fn read_f64(
     values: &Bound<'_, PyAny>,
     name: &str,
     expected: usize,
+    count: &str,
     out: &mut Vec<f64>,
 ) -> PyResult<()> {
     let numpy = PyModule::import(values.py(), "numpy")?;
@@ -173,7 +162,7 @@ fn read_f64(
     let array = as_array.cast::<numpy::PyArrayDyn<f64>>()?;
     if array.len() != expected {
         return Err(PyValueError::new_err(format!(
-            "invalid `{name}`: must hold {expected} values, got shape {:?}",
+            "invalid `{name}`: must hold {count} values, got shape {:?}",
             array.shape()
         )));
     }
@@ -258,7 +247,14 @@ impl PreviewMpc {
         actions: &Bound<'py, PyAny>,
     ) -> PyResult<(f64, Bound<'py, PyArray2<f64>>)> {
         let shape = [self.mpc.window_steps(), self.mpc.n_dampers()];
-        read_f64(actions, "actions", shape[0] * shape[1], &mut self.actions)?;
+        let count = format!("window_steps x dampers = {} x {}", shape[0], shape[1]);
+        read_f64(
+            actions,
+            "actions",
+            shape[0] * shape[1],
+            &count,
+            &mut self.actions,
+        )?;
         let Self { mpc, actions } = self;
         let mut gradient = vec![0.0; actions.len()];
         let value = py
@@ -269,7 +265,14 @@ impl PreviewMpc {
 
     /// Apply `action` (one per damper) for one control step; its reward.
     fn advance(&mut self, action: &Bound<'_, PyAny>) -> PyResult<f64> {
-        read_f64(action, "action", self.mpc.n_dampers(), &mut self.actions)?;
+        let dampers = self.mpc.n_dampers();
+        read_f64(
+            action,
+            "action",
+            dampers,
+            &dampers.to_string(),
+            &mut self.actions,
+        )?;
         self.mpc.advance(&self.actions).map_err(value_error)
     }
 
