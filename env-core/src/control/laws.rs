@@ -112,6 +112,20 @@ const fn weight(name: &'static str, default: f64, doc: &'static str) -> LawParam
     }
 }
 
+/// The clipped LQR's cost of the actuator force, and the same parameter of the laws built on it.
+const FORCE_WEIGHT: LawParameter = LawParameter {
+    name: "force_weight",
+    default: 1e-8,
+    low: 0.0,
+    high: f64::INFINITY,
+    integer: false,
+    doc: "cost of the actuator force (per N^2)",
+};
+const FORCE_WEIGHT_AS_LQR: LawParameter = LawParameter {
+    doc: "cost of the actuator force (per N^2), as for clipped_lqr",
+    ..FORCE_WEIGHT
+};
+
 /// One entry of the law registry: what `describe()` shows, what the law needs, how it is built.
 #[derive(Clone, Copy, Debug)]
 pub struct LawSpec {
@@ -319,14 +333,7 @@ pub const LAWS: &[LawSpec] = &[
         name: "clipped_lqr",
         equations: "LQR on the linear active suspension (thesis eqs 2.17-2.20 with u in place of F_d)",
         summary: "u = -K (x - x_eq(road)) from the continuous-time Riccati equation of the cost weights * (heave acc^2, pitch acc^2, tyre load ratio^2, (stroke/travel)^2) + force_weight * u^2, with the cross terms acceleration weighting brings; c = clip(u / V_rel) where u * V_rel > 0, else c_min.",
-        parameters: &[LawParameter {
-            name: "force_weight",
-            default: 1e-8,
-            low: 0.0,
-            high: f64::INFINITY,
-            integer: false,
-            doc: "cost of the actuator force (per N^2)",
-        }],
+        parameters: &[FORCE_WEIGHT],
         signals: "full state and tyre deflections (observation_mode='full')",
         needs: LawNeeds::FullState,
         family: LawFamily::BeyondThesis,
@@ -336,14 +343,7 @@ pub const LAWS: &[LawSpec] = &[
         name: "clipped_preview_lqr",
         equations: "Tomizuka, ASME JDSMC 98 (1976); Hac, Vehicle System Dynamics 21 (1992): LQR with the previewed road velocity as a known disturbance",
         summary: "u = -K (x - x_eq(road)) - sum_k G_k p_k: clipped_lqr's K and cost, plus a gain per previewed road sample p_k (the observation's preview entries), from the same Riccati solution: the road between the samples linear, its velocity beyond the preview zero in expectation; clipped as clipped_lqr. With no preview it is clipped_lqr.",
-        parameters: &[LawParameter {
-            name: "force_weight",
-            default: 1e-8,
-            low: 0.0,
-            high: f64::INFINITY,
-            integer: false,
-            doc: "cost of the actuator force (per N^2), as for clipped_lqr",
-        }],
+        parameters: &[FORCE_WEIGHT_AS_LQR],
         signals: "full state, tyre deflections and the road preview (observation_mode='full', preview_distance > 0)",
         needs: LawNeeds::Preview,
         family: LawFamily::BeyondThesis,
@@ -354,14 +354,7 @@ pub const LAWS: &[LawSpec] = &[
         equations: "clipped_lqr on a steady-state Kalman filter's estimate; road velocity as white noise of intensity 2 pi^2 Gd(n0) n0^2 V (thesis eq 5.5 with w = 2, ISO 8608)",
         summary: "The clipped LQR applied to the deviation from equilibrium estimated from the sensor observation: each control step the filter predicts with the model's equations under the damping in effect and corrects with the steady-state Kalman gain (designed with scipy for the road class and speed); the estimate is kept per environment and reset at each episode start.",
         parameters: &[
-            LawParameter {
-                name: "force_weight",
-                default: 1e-8,
-                low: 0.0,
-                high: f64::INFINITY,
-                integer: false,
-                doc: "cost of the actuator force (per N^2), as for clipped_lqr",
-            },
+            FORCE_WEIGHT_AS_LQR,
             LawParameter {
                 name: "process_noise_scale",
                 default: 1.0,
