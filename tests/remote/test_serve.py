@@ -424,6 +424,19 @@ def test_get_attr_reads_the_servers_facts():
         near.close()
 
 
+def act_alike(far, near, law, steps=30):
+    """The law made for each of a served and a local vector env; stepped together from one seed,
+    they observe and act alike. Returns the two policies."""
+    policies = [baselines.make(law, env) for env in (far, near)]
+    obs = [env.reset(seed=3)[0] for env in (far, near)]
+    for _ in range(steps):
+        np.testing.assert_array_equal(*obs)
+        actions = [p.predict(o)[0] for p, o in zip(policies, obs)]
+        np.testing.assert_array_equal(*actions)
+        obs = [env.step(a)[0] for env, a in zip((far, near), actions)]
+    return policies
+
+
 def test_a_remote_mr_damper_env_gives_its_facts_and_a_law_acts_as_locally():
     server = shared_server()
     kwargs = {"max_episode_steps": 30, "damper_model": "mr", "mr_force_scale": 0.5}
@@ -432,12 +445,7 @@ def test_a_remote_mr_damper_env_gives_its_facts_and_a_law_acts_as_locally():
     try:
         assert far.get_attr("damper_model") == ("mr", "mr") and far.get_attr("mr_force_scale") == (0.5, 0.5)
         assert far.single_action_space == near.single_action_space
-        policies = [baselines.make("skyhook_on_off", env) for env in (far, near)]
-        obs = [env.reset(seed=3)[0] for env in (far, near)]
-        for _ in range(30):
-            actions = [p.predict(o)[0] for p, o in zip(policies, obs)]
-            np.testing.assert_array_equal(*actions)
-            obs = [env.step(a)[0] for env, a in zip((far, near), actions)]
+        act_alike(far, near, "skyhook_on_off")
     finally:
         far.close()
         near.close()
@@ -452,14 +460,8 @@ def test_a_remote_env_with_road_preview_serves_its_entries_and_the_preview_law_a
         assert far.get_attr("preview_distance") == (3.0, 3.0)
         np.testing.assert_array_equal(far.get_attr("speed_range"), near.get_attr("speed_range"))
         assert far.single_observation_space == near.single_observation_space
-        policies = [baselines.make("clipped_preview_lqr", env) for env in (far, near)]
+        policies = act_alike(far, near, "clipped_preview_lqr")
         np.testing.assert_array_equal(policies[0].preview_gain, policies[1].preview_gain)
-        obs = [env.reset(seed=3)[0] for env in (far, near)]
-        for _ in range(30):
-            np.testing.assert_array_equal(*obs)
-            actions = [p.predict(o)[0] for p, o in zip(policies, obs)]
-            np.testing.assert_array_equal(*actions)
-            obs = [env.step(a)[0] for env, a in zip((far, near), actions)]
     finally:
         far.close()
         near.close()
