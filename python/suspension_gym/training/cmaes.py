@@ -18,6 +18,7 @@ evaluates without torch. Requires the ``train`` extra (``cma``).
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -209,7 +210,8 @@ class SearchResult:
     #: The network and the exported policy of the selected candidate.
     network: Network
     policy: mlp.MlpPolicy
-    #: Validation results during the search: ``timesteps``, ``generation``, ``mean_return``, metrics.
+    #: Validation results during the search: ``timesteps``, ``generation``, ``mean_return``,
+    #: metrics, and ``wall_time_s`` since the search began (its validations included).
     evaluations: list[dict[str, Any]]
     #: The selected policy's validation result.
     final_evaluation: dict[str, float]
@@ -261,6 +263,7 @@ def search(
     every `eval_every` env-steps (0: only at the end), and with `keep_best` the best evaluated
     mean is selected instead of the last."""
     cma = import_cma()
+    start = time.perf_counter()
     rng = np.random.default_rng(seed)
     probe = Rollouts(env_id, env_kwargs, episodes, num_threads, residual_spec)
     network = Network(probe.observation_dim, tuple(hidden), probe.action_dim)
@@ -299,6 +302,7 @@ def search(
             next_eval = (spent // eval_every + 1) * eval_every
             centre = np.array(strategy.mean)
             result = {"timesteps": spent, "generation": generation, **evaluate(centre)}
+            result["wall_time_s"] = round(time.perf_counter() - start, 1)
             evaluations.append(result)
             if log is not None:
                 log(f"eval at {spent} (generation {generation}): mean return {result['mean_return']:.1f}")
@@ -310,7 +314,7 @@ def search(
     selected, chosen = "last", last
     if keep_best and best is not None and best[0]["mean_return"] > final["mean_return"]:
         selected, chosen = f"best evaluation, at {best[0]['timesteps']} timesteps", best[1]
-        final = {k: v for k, v in best[0].items() if k not in ("timesteps", "generation")}
+        final = {k: v for k, v in best[0].items() if k not in ("timesteps", "generation", "wall_time_s")}
     validation.close()
     return SearchResult(
         network=network,
