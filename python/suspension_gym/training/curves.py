@@ -1,0 +1,135 @@
+"""Learning curves of training runs: each run's validation returns against env-steps and against
+wall time, with the classical laws on the same validation episodes as horizontal lines.
+``python -m suspension_gym.training.curves RUN [RUN ...] --out DIR`` writes
+``learning_curves.csv`` and ``learning_curves.png``. Reference: docs/training.md, "Learning from
+scratch". The plot requires the ``benchmark`` extra (matplotlib)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import pathlib
+from collections.abc import Sequence
+from typing import Any
+
+from ..benchmark.evaluation import evaluate
+from .train import EVAL_SEED
+
+#: The laws drawn as horizontal lines, on each run's own validation episodes.
+LAWS = ("passive", "passive:tuned", "skyhook_on_off:tuned", "clipped_lqr:tuned", "clipped_lqg:tuned")
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """A training run's validation results, read from its ``training_record.json``."""
+
+    label: str
+    env_id: str
+    env_kwargs: dict[str, Any]
+    eval_seeds: tuple[int, ...]
+    #: (env-steps, wall time in s, mean validation return) of each evaluation during training.
+    points: tuple[tuple[int, float, float], ...]
+
+
+def read_run(directory: pathlib.Path, label: str | None = None) -> Run:
+    """The run in `directory` (a training CLI's ``--out``), labelled `label` or its directory's
+    name. Raises ValueError when its record holds no evaluation with a wall time."""
+    record = json.loads((directory / "training_record.json").read_text())
+    evaluations = record.get("evaluations") or []
+    points = tuple(
+        (int(e["timesteps"]), float(e["wall_time_s"]), float(e["mean_return"])) for e in evaluations if "wall_time_s" in e
+    )
+    if not points:
+        raise ValueError(f"invalid run {str(directory)!r}: its training_record.json has no evaluation with a wall time")
+    episodes = int(record["arguments"]["eval_episodes"])
+    return Run(
+        label=label or directory.name,
+        env_id=record["env_id"],
+        env_kwargs=dict(record["env_kwargs"]),
+        eval_seeds=tuple(range(EVAL_SEED, EVAL_SEED + episodes)),
+        points=points,
+    )
+
+
+def law_returns(runs: Sequence[Run], laws: Sequence[str] = LAWS) -> dict[str, float]:
+    """Mean return of each law on the runs' validation episodes, which must be the same for
+    every run (the same env, keywords but the observation, and seeds)."""
+    first = runs[0]
+    common = {k: v for k, v in first.env_kwargs.items() if k != "observation_mode"}
+    for run in runs[1:]:
+        if (run.env_id, run.eval_seeds) != (first.env_id, first.eval_seeds) or common != {
+            k: v for k, v in run.env_kwargs.items() if k != "observation_mode"
+        }:
+            raise ValueError(f"invalid runs: {run.label!r} validates on other episodes than {first.label!r}")
+    return {law: float(evaluate(law, first.env_id, first.env_kwargs, list(first.eval_seeds))["return"].mean()) for law in laws}
+
+
+def write_csv(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -> None:
+    """One row per evaluation of each run, then one per law (no steps, no wall time)."""
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["run", "timesteps", "wall_time_s", "mean_return"])
+        for run in runs:
+            for steps, wall, value in run.points:
+                writer.writerow([run.label, steps, f"{wall:.1f}", f"{value:.2f}"])
+        for law, value in laws.items():
+            writer.writerow([law, "", "", f"{value:.2f}"])
+
+
+def plot(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -> None:
+    """Two panels, validation return against env-steps and against wall time, the laws as
+    horizontal lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
+    for axis, index, xlabel in ((axes[0], 0, "env-steps"), (axes[1], 1, "wall time (s)")):
+        for run in runs:
+            axis.plot([p[index] for p in run.points], [p[2] for p in run.points], marker=".", label=run.label)
+        for k, (law, value) in enumerate(laws.items()):
+            axis.axhline(value, color=f"C{(k + len(runs)) % 10}", linestyle="--", linewidth=1, label=law)
+        axis.set_xlabel(xlabel)
+        axis.grid(alpha=0.3)
+    axes[0].set_ylabel(f"mean return, {len(runs[0].eval_seeds)} validation episodes")
+    # Down to the lowest law (the passive car), not to the first evaluations far below it.
+    values = list(laws.values()) + [p[2] for run in runs for p in run.points]
+    top, bottom = max(values), min(laws.values(), default=min(values))
+    axes[0].set_ylim(bottom - 0.05 * (top - bottom), top + 0.05 * (top - bottom))
+    axes[1].legend(fontsize=8, loc="lower right")
+    fig.suptitle("Learning curves: validation return during training, the tuned laws as lines")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m suspension_gym.training.curves",
+        description="Learning curves of training runs against the classical laws on their validation episodes.",
+    )
+    parser.add_argument("runs", nargs="+", type=pathlib.Path, help="training run directories (the training CLI's --out)")
+    parser.add_argument("--labels", help="comma-separated labels of the runs (default: the directories' names)")
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("."), help="directory for the CSV and the PNG")
+    parser.add_argument("--no-plot", action="store_true", help="the CSV only")
+    args = parser.parse_args(argv)
+    labels = args.labels.split(",") if args.labels else [None] * len(args.runs)
+    if len(labels) != len(args.runs):
+        parser.error(f"argument --labels: {len(labels)} labels for {len(args.runs)} runs")
+    try:
+        runs = [read_run(directory, label) for directory, label in zip(args.runs, labels)]
+        laws = law_returns(runs)
+    except (OSError, KeyError, ValueError) as error:
+        parser.error(str(error))
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_csv(args.out / "learning_curves.csv", runs, laws)
+    if not args.no_plot:
+        plot(args.out / "learning_curves.png", runs, laws)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

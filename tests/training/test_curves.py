@@ -1,0 +1,71 @@
+"""`python -m suspension_gym.training.curves`: the learning curves of real training runs, their
+points the runs' own evaluations and the laws' lines the benchmark's returns on the same
+validation episodes."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from suspension_gym import HALF_CAR_ID, benchmark, train
+from suspension_gym.training import curves
+
+RUN = ["--algo", "cmaes", "--population", "4", "--episodes-per-candidate", "2", "--net", "4", "--timesteps", "1600"]
+RUN += ["--eval-every", "300", "--eval-episodes", "2", "--env-kwarg", "episode_duration=0.5", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    for seed, mode in ((0, "sensors"), (1, "full")):
+        argv = [*RUN, "--seed", str(seed), "--env-kwarg", f'observation_mode="{mode}"', "--out", str(root / mode)]
+        assert train.main(argv) == 0
+    return root
+
+
+def test_the_curves_are_the_runs_evaluations_and_the_laws_returns(runs, tmp_path):
+    out = tmp_path / "curves"
+    command = [sys.executable, "-m", "suspension_gym.training.curves", str(runs / "sensors"), str(runs / "full")]
+    command += ["--labels", "scratch sensors,scratch full", "--out", str(out)]
+    run = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    with open(out / "learning_curves.csv") as f:
+        rows = list(csv.DictReader(f))
+    for mode, label in (("sensors", "scratch sensors"), ("full", "scratch full")):
+        evaluations = json.loads((runs / mode / "training_record.json").read_text())["evaluations"]
+        mine = [row for row in rows if row["run"] == label]
+        assert len(mine) == len(evaluations) >= 4
+        for row, evaluation in zip(mine, evaluations):
+            assert int(row["timesteps"]) == evaluation["timesteps"]
+            assert float(row["mean_return"]) == pytest.approx(evaluation["mean_return"], abs=0.006)
+            assert float(row["wall_time_s"]) == pytest.approx(evaluation["wall_time_s"], abs=0.06)
+        walls = [float(row["wall_time_s"]) for row in mine]
+        assert walls == sorted(walls)
+    kwargs = {**train.DEFAULT_ENV_KWARGS, "episode_duration": 0.5}
+    seeds = [train.EVAL_SEED, train.EVAL_SEED + 1]
+    laws = {row["run"]: float(row["mean_return"]) for row in rows if not row["timesteps"]}
+    assert list(laws) == list(curves.LAWS)
+    for law, value in laws.items():
+        assert value == pytest.approx(benchmark.evaluate(law, HALF_CAR_ID, kwargs, seeds)["return"].mean(), abs=0.006)
+    assert (out / "learning_curves.png").stat().st_size > 10_000
+
+
+def test_runs_on_other_episodes_and_runs_without_timed_evaluations_are_refused(runs, tmp_path):
+    other = tmp_path / "other"
+    assert train.main([*RUN, "--eval-episodes", "3", "--out", str(other)]) == 0
+    with pytest.raises(SystemExit):
+        curves.main([str(runs / "sensors"), str(other), "--no-plot", "--out", str(tmp_path)])
+    untimed = tmp_path / "untimed"
+    untimed.mkdir()
+    record = json.loads((runs / "full" / "training_record.json").read_text())
+    for evaluation in record["evaluations"]:
+        del evaluation["wall_time_s"]
+    (untimed / "training_record.json").write_text(json.dumps(record))
+    with pytest.raises(SystemExit):
+        curves.main([str(untimed), "--out", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        curves.main([str(runs / "full"), "--labels", "a,b", "--out", str(tmp_path)])
