@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import pathlib
 import subprocess
 import sys
 
@@ -69,3 +70,13 @@ def test_runs_on_other_episodes_and_runs_without_timed_evaluations_are_refused(r
         curves.main([str(untimed), "--out", str(tmp_path)])
     with pytest.raises(SystemExit):
         curves.main([str(runs / "full"), "--labels", "a,b", "--out", str(tmp_path)])
+
+
+def test_the_recorded_curves_are_the_recorded_runs(tmp_path):
+    """baselines/results/learning: the CSV is what the command gives on the runs' records kept
+    beside it (the laws' lines on today's code)."""
+    recorded = pathlib.Path(__file__).resolve().parents[2] / "baselines" / "results" / "learning"
+    runs = sorted((recorded / "runs").iterdir())
+    assert [run.name for run in runs] == [f"{mode}_seed{seed}" for mode in ("full", "sensors") for seed in range(3)]
+    assert curves.main([*map(str, runs), "--no-plot", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "learning_curves.csv").read_text() == (recorded / "learning_curves.csv").read_text()
