@@ -64,6 +64,8 @@ def test_the_gap_closed_at_a_glance_is_the_recorded_one():
         "clipped_lqg:tuned": r"tuned `clipped_lqg` closes (\d+\.\d) %",
         "hybrid_sh_gh:tuned": r"tuned `hybrid_sh_gh` (\d+\.\d) %",
         "agent:ppo_half_car": r"the PPO agent (\d+\.\d) %",
+        "agent:cmaes_full_half_car": r"the from-scratch agents (\d+\.\d) % \(full observation\)",
+        "agent:cmaes_sensors_half_car": r"\(full observation\) and (\d+\.\d) % \(sensors\)",
         "agent:cmaes_residual_lqg_half_car": r"the sensor agent closes (\d+\.\d) %",
         "agent:cmaes_residual_lqr_half_car": r"the full observation agent (\d+\.\d) %",
     }
@@ -82,12 +84,17 @@ def test_the_results_at_a_glance_are_the_recorded_ones():
         "agent:ppo_half_car": re.search(r"shipped PPO agent \*\*(-?\d+\.\d)\*\*", glance),
         "agent:cmaes_residual_lqr_half_car": re.search(r"residual agents \*\*(-?\d+\.\d)\*\*", glance),
         "agent:cmaes_residual_lqg_half_car": re.search(r"full observation\) and \*\*(-?\d+\.\d)\*\*", glance),
+        "agent:cmaes_full_half_car": re.search(r"trained from\s+scratch .*? \*\*(-?\d+\.\d)\*\*", glance, flags=re.S),
+        "agent:cmaes_sensors_half_car": re.search(r"and \*\*(-?\d+\.\d)\*\* \(sensors\)", glance),
         "clipped_lqr:tuned": re.search(r"tuned clipped LQR scores\s+(-\d+\.\d)", glance),
         "clipped_lqg:tuned": re.search(r"tuned clipped LQG (-\d+\.\d)", glance),
     }
-    # The agents are said to be the best of every policy.
+    # The from-scratch full-observation agent is said to have the best mean reward of every policy,
+    # and the residual agents to be ahead of every law.
     best = max(recorded, key=recorded.__getitem__)
-    assert best.startswith("agent:cmaes_residual_"), best
+    assert best == "agent:cmaes_full_half_car", best
+    laws = [p for p in recorded if not p.startswith("agent:")]
+    assert min(recorded[f"agent:cmaes_residual_{law}_half_car"] for law in ("lqr", "lqg")) > max(recorded[p] for p in laws)
     for law in ("hybrid_sh_gh_b", "passive", "mixed_sh_add", "clipped_lqr"):
         claims[law] = re.search(rf"`{law}`[^-\d]*(-\d+\.\d)", glance)
     for policy, match in claims.items():

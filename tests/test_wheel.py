@@ -11,6 +11,8 @@ import sys
 
 import pytest
 
+from suspension_gym.policies.agents import SHIPPED_AGENTS
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 WHEELS = sorted((ROOT / "target" / "wheel").glob("suspension_gym-*.whl"))
 UV = ROOT / ".venv-tools" / "bin" / "uv"
@@ -46,10 +48,15 @@ def test_the_wheel_in_a_fresh_venv_runs_the_quick_benchmark_with_its_tuned_gains
     )
     assert run.returncode == 0, run.stderr
     assert "thesis gains only" not in run.stderr and "no trained agent found" not in run.stderr
-    for agent in ("ppo_half_car", "cmaes_residual_lqr_half_car", "cmaes_residual_lqg_half_car"):
+    agents = [agent.name for agent in SHIPPED_AGENTS]
+    assert agents == ["ppo_half_car", "cmaes_residual_lqr_half_car", "cmaes_residual_lqg_half_car"] + [
+        "cmaes_full_half_car",
+        "cmaes_sensors_half_car",
+    ]
+    for agent in agents:
         assert f"'{agent}'" in run.stderr and str(package / "data" / "agents" / agent) in run.stderr
     with open(work / "out" / "summary.csv") as f:
         policies = [row["policy"] for row in csv.DictReader(f)]
     assert "clipped_lqr:tuned" in policies and "skyhook_on_off:tuned" in policies
-    assert policies[-3:] == ["agent:ppo_half_car", "agent:cmaes_residual_lqr_half_car", "agent:cmaes_residual_lqg_half_car"]
+    assert policies[-len(agents) :] == [f"agent:{agent}" for agent in agents]
     assert (work / "out" / "report.md").exists() and (work / "out" / "tradeoff.png").exists()

@@ -294,7 +294,7 @@ def test_the_shipped_agent_is_found_from_any_working_directory(tmp_path):
     assert [p.name for p in shipped_all] == [p.name for p in benchmark.SHIPPED_AGENTS]
     for path in shipped_all[1:]:
         assert f"including agent '{path.name}' (CMA-ES) from {path}" in run.stderr
-    assert [r["policy"] for r in _summary(tmp_path / "out")][-3:] == [f"agent:{p.name}" for p in shipped_all]
+    assert [r["policy"] for r in _summary(tmp_path / "out")][-len(shipped_all) :] == [f"agent:{p.name}" for p in shipped_all]
 
 
 def test_the_benchmark_says_when_it_found_no_agent(tmp_path, monkeypatch, capsys):
