@@ -48,3 +48,70 @@ def test_the_best_tuned_law_is_the_best():
         for name in baselines.names_for({})
     }
     assert max(means, key=means.__getitem__) == "clipped_lqg"
+
+
+def scratch_section() -> str:
+    text = DOC.read_text()
+    start = text.index("## Learning from scratch")
+    return " ".join(text[start : text.index("\n## ", start + 1)].split())
+
+
+def test_the_spread_of_the_roads_is_the_codes():
+    """The section's measurement of how much the roads spread the return, against the gain of the
+    best law: on 64 validation episodes."""
+    text = scratch_section()
+    seeds = list(range(EVAL_SEED, EVAL_SEED + 64))
+    passive = benchmark.evaluate("passive", HALF_CAR_ID, DEFAULT_ENV_KWARGS, seeds)["return"]
+    law = benchmark.evaluate("clipped_lqr:tuned", HALF_CAR_ID, DEFAULT_ENV_KWARGS, seeds)["return"]
+    gain = law - passive
+    relative = gain / -passive
+    claims = [
+        f"standard deviation of {passive.std():.1f} about its mean of {passive.mean():.1f}",
+        f"from {passive.min():.1f} on a rough road to {passive.max():.1f} on a smooth one",
+        f"is {gain.mean():.1f} on average, a {100 * relative.mean():.1f} % reduction",
+        f"a standard deviation of only {100 * relative.std():.1f} points",
+        f"{passive.std() / gain.mean():.1f} times noisier",
+    ]
+    for claim in claims:
+        assert claim in text, claim
+    full = {**DEFAULT_ENV_KWARGS, "observation_mode": "full"}
+    lqr = benchmark.evaluate("clipped_lqr:tuned", HALF_CAR_ID, full, seeds[:16])["return"].mean()
+    assert f"the law {lqr:.1f}" in text
+
+
+@pytest.mark.parametrize(
+    ("agent", "seed", "law"),
+    [("cmaes_full_half_car", 2, "clipped_lqr:tuned"), ("cmaes_sensors_half_car", 1, "clipped_lqg:tuned")],
+)
+def test_the_shipped_scratch_agents_are_the_documented_runs(agent, seed, law):
+    """The table's shipped rows are the shipped agents: their recipe, their kept validation
+    return, and their returns and the law's in the recorded suite and held-out summaries."""
+    import csv
+    import json
+
+    text = scratch_section()
+    record = json.loads((data.agents_dir() / agent / "training_record.json").read_text())
+    arguments = record["arguments"]
+    assert (arguments["algo"], arguments["net"], arguments["episodes_per_candidate"], arguments["sigma"]) == (
+        "cmaes",
+        [8],
+        16,
+        0.05,
+    )
+    assert (arguments["timesteps"], arguments["seed"], arguments["keep_best"], record["residual"]) == (
+        340_000_000,
+        seed,
+        True,
+        None,
+    )
+    recorded = DOC.parents[1] / "baselines" / "results"
+    means = {}
+    for name, path in (("suite", recorded / "summary.csv"), ("held-out", recorded / "held_out" / "summary.csv")):
+        with open(path) as f:
+            rows = {row["policy"]: float(row["mean_reward"]) for row in csv.DictReader(f)}
+        means[name] = (rows[f"agent:{agent}"], rows[law])
+    (suite, suite_law), (held_out, held_out_law) = means["suite"], means["held-out"]
+    row = f"**{seed} (shipped)** | {record['final_evaluation']['mean_return']:.1f} | **{suite:.2f}** ({suite - suite_law:+.2f} ["
+    assert row in text
+    assert f"| **{held_out:.2f}** ({held_out - held_out_law:+.2f} [" in text
+    assert f"{suite_law:.2f}, {held_out_law:.2f})" in text
