@@ -83,6 +83,7 @@ def test_a_trained_agent_without_stable_baselines3_is_refused_before_the_run(tmp
         (("minari",), "suspension_gym.datasets", ("test/skyhook-v0", "--episodes", "1"), "datasets"),
         (("grpc",), "suspension_gym.serve", ("--port", "0"), "serve"),
         (("dm_env_rpc",), "suspension_gym.serve", ("--port", "0"), "serve"),
+        (("matplotlib",), "suspension_gym.training.curves", ("run", "--out", "out"), "benchmark"),
     ],
 )
 def test_every_command_names_the_extra_it_is_missing(hidden, module, args, extra, tmp_path):

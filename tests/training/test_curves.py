@@ -55,21 +55,48 @@ def test_the_curves_are_the_runs_evaluations_and_the_laws_returns(runs, tmp_path
     assert (out / "learning_curves.png").stat().st_size > 10_000
 
 
-def test_runs_on_other_episodes_and_runs_without_timed_evaluations_are_refused(runs, tmp_path):
+def refused(capsys, argv: list[str]) -> str:
+    with pytest.raises(SystemExit) as exit_info:
+        curves.main(argv)
+    assert exit_info.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_runs_on_other_episodes_and_runs_without_timed_evaluations_are_refused(runs, tmp_path, capsys):
+    out = tmp_path / "out"
     other = tmp_path / "other"
     assert train.main([*RUN, "--eval-episodes", "3", "--out", str(other)]) == 0
-    with pytest.raises(SystemExit):
-        curves.main([str(runs / "sensors"), str(other), "--no-plot", "--out", str(tmp_path)])
+    capsys.readouterr()
+    err = refused(capsys, [str(runs / "sensors"), str(other), "--no-plot", "--out", str(out)])
+    assert "argument runs:" in err and "'other' validates on other episodes than 'sensors'" in err
     untimed = tmp_path / "untimed"
     untimed.mkdir()
     record = json.loads((runs / "full" / "training_record.json").read_text())
     for evaluation in record["evaluations"]:
         del evaluation["wall_time_s"]
     (untimed / "training_record.json").write_text(json.dumps(record))
-    with pytest.raises(SystemExit):
-        curves.main([str(untimed), "--out", str(tmp_path)])
-    with pytest.raises(SystemExit):
-        curves.main([str(runs / "full"), "--labels", "a,b", "--out", str(tmp_path)])
+    assert "has no evaluation with a wall time" in refused(capsys, [str(untimed), "--out", str(out)])
+    err = refused(capsys, [str(tmp_path / "missing"), "--out", str(out)])
+    assert f"invalid run {str(tmp_path / 'missing')!r}: no readable training record" in err
+    assert "each run needs its own label" in refused(capsys, [str(runs / "full"), str(runs / "full"), "--out", str(out)])
+    assert "passive" in refused(capsys, [str(runs / "full"), "--labels", "passive", "--out", str(out)])
+    assert "2 labels for 1 runs" in refused(capsys, [str(runs / "full"), "--labels", "a,b", "--out", str(out)])
+    assert not out.exists(), "a refused call writes nothing"
+
+
+def test_a_ppo_runs_evaluations_are_timed_and_drawn(tmp_path):
+    """The SB3 runs' evaluations carry their wall time as the CMA-ES runs' do."""
+    pytest.importorskip("stable_baselines3")
+    run = tmp_path / "ppo"
+    argv = ["--timesteps", "512", "--n-envs", "4", "--n-steps", "64", "--batch-size", "64", "--n-epochs", "1"]
+    argv += ["--eval-every", "256", "--eval-episodes", "2", "--env-kwarg", "episode_duration=0.5", "--no-progress"]
+    assert train.main([*argv, "--out", str(run)]) == 0
+    evaluations = json.loads((run / "training_record.json").read_text())["evaluations"]
+    assert len(evaluations) == 2 and 0 <= evaluations[0]["wall_time_s"] <= evaluations[1]["wall_time_s"]
+    # Its own training_record.json is a run too.
+    assert curves.main([str(run / "training_record.json"), "--no-plot", "--out", str(tmp_path / "out")]) == 0
+    text = (tmp_path / "out" / "learning_curves.csv").read_text()
+    assert text.count("\nppo,") == 2
 
 
 def test_the_recorded_curves_are_the_recorded_runs(tmp_path):

@@ -14,6 +14,7 @@ import pathlib
 from collections.abc import Sequence
 from typing import Any
 
+from .. import extras
 from ..benchmark.evaluation import evaluate
 from .train import EVAL_SEED
 
@@ -34,20 +35,28 @@ class Run:
 
 
 def read_run(directory: pathlib.Path, label: str | None = None) -> Run:
-    """The run in `directory` (a training CLI's ``--out``), labelled `label` or its directory's
-    name. Raises ValueError when its record holds no evaluation with a wall time."""
-    record = json.loads((directory / "training_record.json").read_text())
-    evaluations = record.get("evaluations") or []
-    points = tuple(
-        (int(e["timesteps"]), float(e["wall_time_s"]), float(e["mean_return"])) for e in evaluations if "wall_time_s" in e
-    )
+    """The run in `directory` (a training CLI's ``--out``, or its ``training_record.json``),
+    labelled `label` or its directory's name. Raises ValueError naming the run when its record is
+    missing, unreadable or holds no evaluation with a wall time (runs before the evaluations
+    recorded one)."""
+    path = directory if directory.suffix == ".json" else directory / "training_record.json"
+    try:
+        record = json.loads(path.read_text())
+        evaluations = record.get("evaluations") or []
+        points = tuple(
+            (int(e["timesteps"]), float(e["wall_time_s"]), float(e["mean_return"])) for e in evaluations if "wall_time_s" in e
+        )
+        episodes = int(record["arguments"]["eval_episodes"])
+        env_id, env_kwargs = record["env_id"], dict(record["env_kwargs"])
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        reason = f"{type(error).__name__}: {error}"
+        raise ValueError(f"invalid run {str(directory)!r}: no readable training record ({reason})") from None
     if not points:
-        raise ValueError(f"invalid run {str(directory)!r}: its training_record.json has no evaluation with a wall time")
-    episodes = int(record["arguments"]["eval_episodes"])
+        raise ValueError(f"invalid run {str(directory)!r}: its training record has no evaluation with a wall time")
     return Run(
-        label=label or directory.name,
-        env_id=record["env_id"],
-        env_kwargs=dict(record["env_kwargs"]),
+        label=label or (directory.parent.name if directory.suffix == ".json" else directory.name),
+        env_id=env_id,
+        env_kwargs=env_kwargs,
         eval_seeds=tuple(range(EVAL_SEED, EVAL_SEED + episodes)),
         points=points,
     )
@@ -87,18 +96,25 @@ def plot(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -> Non
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
+    # The runs in tab10's colours, the laws in shades of grey, darker for the better laws.
+    greys = plt.get_cmap("Greys")
+    shades = {law: greys(0.35 + 0.6 * k / max(1, len(laws) - 1)) for k, law in enumerate(sorted(laws, key=laws.__getitem__))}
     for axis, index, xlabel in ((axes[0], 0, "env-steps"), (axes[1], 1, "wall time (s)")):
-        for run in runs:
-            axis.plot([p[index] for p in run.points], [p[2] for p in run.points], marker=".", label=run.label)
-        for k, (law, value) in enumerate(laws.items()):
-            axis.axhline(value, color=f"C{(k + len(runs)) % 10}", linestyle="--", linewidth=1, label=law)
+        for k, run in enumerate(runs):
+            axis.plot([p[index] for p in run.points], [p[2] for p in run.points], marker=".", color=f"C{k % 10}", label=run.label)
+        for law, value in laws.items():
+            axis.axhline(value, color=shades[law], linestyle="--", linewidth=1.2, label=law)
         axis.set_xlabel(xlabel)
         axis.grid(alpha=0.3)
     axes[0].set_ylabel(f"mean return, {len(runs[0].eval_seeds)} validation episodes")
-    # Down to the lowest law (the passive car), not to the first evaluations far below it.
+    # Down to the lowest law (the passive car), not to the first evaluations far below it, unless
+    # a run has no evaluation above that law.
     values = list(laws.values()) + [p[2] for run in runs for p in run.points]
-    top, bottom = max(values), min(laws.values(), default=min(values))
-    axes[0].set_ylim(bottom - 0.05 * (top - bottom), top + 0.05 * (top - bottom))
+    top, bottom = max(values), min(values)
+    if laws and all(max(p[2] for p in run.points) > min(laws.values()) for run in runs):
+        bottom = min(laws.values())
+    margin = 0.05 * (top - bottom) or 1.0
+    axes[0].set_ylim(bottom - margin, top + margin)
     axes[1].legend(fontsize=8, loc="lower right")
     fig.suptitle("Learning curves: validation return during training, the tuned laws as lines")
     fig.tight_layout()
@@ -119,11 +135,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     labels = args.labels.split(",") if args.labels else [None] * len(args.runs)
     if len(labels) != len(args.runs):
         parser.error(f"argument --labels: {len(labels)} labels for {len(args.runs)} runs")
+    if not args.no_plot and extras.missing("matplotlib"):
+        parser.error(f"the plot needs matplotlib, which is not installed: {extras.install_hint(['matplotlib'])} (or --no-plot)")
     try:
         runs = [read_run(directory, label) for directory, label in zip(args.runs, labels)]
+    except ValueError as error:
+        parser.error(f"argument runs: {error}")
+    names = [run.label for run in runs]
+    clashes = sorted({n for n in names if names.count(n) > 1} | (set(names) & set(LAWS)))
+    if clashes:
+        parser.error(f"argument --labels: each run needs its own label, not a law's; repeated or taken: {', '.join(clashes)}")
+    try:
         laws = law_returns(runs)
-    except (OSError, KeyError, ValueError) as error:
-        parser.error(str(error))
+    except ValueError as error:
+        parser.error(f"argument runs: {error}")
     args.out.mkdir(parents=True, exist_ok=True)
     write_csv(args.out / "learning_curves.csv", runs, laws)
     if not args.no_plot:

@@ -489,6 +489,7 @@ def main(argv: list[str] | None = None) -> int:
                     "timesteps": int(self.num_timesteps),
                     **evaluate_model(self.model, env, args.env_id, env_kwargs, args.eval_episodes, residual_spec),
                 }
+                result["wall_time_s"] = round(previous_wall + time.time() - start, 1)
                 evaluations.append(result)
                 print(f"eval at {result['timesteps']}: mean return {result['mean_return']:.1f}", file=sys.stderr, flush=True)
                 if args.keep_best and result["mean_return"] > self.best:
@@ -512,7 +513,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.keep_best and evaluations and max(e["mean_return"] for e in evaluations) > final["mean_return"]:
         best = max(evaluations, key=lambda e: e["mean_return"])
         selected = f"best evaluation, at {best['timesteps']} timesteps"
-        final = {k: v for k, v in best.items() if k != "timesteps"}
+        final = {k: v for k, v in best.items() if k not in ("timesteps", "wall_time_s")}
 
     warnings = []
     gradient_updates = int(getattr(model, "_n_updates", 0))
