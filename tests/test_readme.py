@@ -66,8 +66,8 @@ def test_the_gap_closed_at_a_glance_is_the_recorded_one():
         "agent:ppo_half_car": r"the PPO agent (\d+\.\d) %",
         "agent:cmaes_full_half_car": r"the from-scratch agents (\d+\.\d) % \(full observation\)",
         "agent:cmaes_sensors_half_car": r"\(full observation\) and (\d+\.\d) % \(sensors\)",
-        "agent:cmaes_residual_lqg_half_car": r"the sensor agent closes (\d+\.\d) %",
-        "agent:cmaes_residual_lqr_half_car": r"the full observation agent (\d+\.\d) %",
+        "agent:cmaes_residual_lqg_half_car": r"the residual sensor agent closes (\d+\.\d) %",
+        "agent:cmaes_residual_lqr_half_car": r"residual full-observation agent (\d+\.\d) %",
     }
     for policy, pattern in claims.items():
         match = re.search(pattern, glance)

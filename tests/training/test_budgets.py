@@ -53,7 +53,8 @@ def test_the_best_tuned_law_is_the_best():
 def scratch_section() -> str:
     text = DOC.read_text()
     start = text.index("## Learning from scratch")
-    return " ".join(text[start : text.index("\n## ", start + 1)].split())
+    end = min(text.index(heading, start + 1) for heading in ("\n# ", "\n## ") if heading in text[start + 1 :])
+    return " ".join(text[start:end].split())
 
 
 def test_the_spread_of_the_roads_is_the_codes():
