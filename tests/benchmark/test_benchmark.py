@@ -165,7 +165,7 @@ def test_the_tradeoff_plot_draws_the_frontier_behind_the_points(tmp_path):
             p["iso_weighted_heave_rms"] < f["iso_weighted_heave_rms"] and p["tyre_load_ratio_rms"] < f["tyre_load_ratio_rms"]
             for f in frontier
         )
-    plots._pyplot().close(fig)
+    plots.pyplot().close(fig)
 
 
 def test_load_agent_rejects_a_missing_path(tmp_path):

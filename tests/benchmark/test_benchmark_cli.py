@@ -381,7 +381,7 @@ def test_tradeoff_labels_do_not_overlap_and_the_title_names_the_suite(tmp_path, 
         (a.get_text(), b.get_text()) for (a, ba), (b, bb) in itertools.combinations(zip(labels, boxes), 2) if ba.overlaps(bb)
     ]
     assert not overlapping
-    plots._pyplot().close(fig)
+    plots.pyplot().close(fig)
 
 
 def test_the_held_out_suite_runs_conditions_and_seeds_nothing_else_uses(tmp_path, capsys):

@@ -4,6 +4,8 @@ the code gives on them now (a change of the env that moves them calls for measur
 
 from __future__ import annotations
 
+import csv
+import json
 import pathlib
 import re
 
@@ -87,9 +89,6 @@ def test_the_spread_of_the_roads_is_the_codes():
 def test_the_shipped_scratch_agents_are_the_documented_runs(agent, seed, law):
     """The table's shipped rows are the shipped agents: their recipe, their kept validation
     return, and their returns and the law's in the recorded suite and held-out summaries."""
-    import csv
-    import json
-
     text = scratch_section()
     record = json.loads((data.agents_dir() / agent / "training_record.json").read_text())
     arguments = record["arguments"]

@@ -21,7 +21,9 @@ RESPONSE_LAWS = ("passive", "skyhook_on_off", "groundhook_on_off", "balance_on_o
 COLORS = {"passive": "black", "skyhook_on_off": "tab:blue", "groundhook_on_off": "tab:orange", "balance_on_off": "tab:purple"}
 
 
-def _pyplot():
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend (files only, no display), imported on first use:
+    the ``benchmark`` extra is optional."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -61,7 +63,7 @@ def tradeoff_figure(rows: list[dict[str, Any]], conditions: str = "", frontier: 
     Poussot-Vassal et al. 2010); the points must then be of the frontier's condition."""
     from adjustText import adjust_text
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(10, 7))
     seen = set()
     texts = []
@@ -125,7 +127,7 @@ def tradeoff(
     rows: list[dict[str, Any]], path: pathlib.Path, conditions: str = "", frontier: list[dict[str, Any]] | None = None
 ) -> pathlib.Path:
     """:func:`tradeoff_figure` written to `path` (PNG)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig = tradeoff_figure(rows, conditions, frontier)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -149,7 +151,7 @@ def metric_panels(rows: list[dict[str, Any]]) -> list[tuple[str, str, bool]]:
 
 def metric_bars(rows: list[dict[str, Any]], path: pathlib.Path, conditions: str = "") -> pathlib.Path:
     """Each metric (and the reward) as % change against passive, one bar per policy."""
-    plt = _pyplot()
+    plt = pyplot()
     panels = metric_panels(rows)
     names = [r["policy"].replace("agent:", "agent ") for r in rows]
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 0.42 * len(rows) + 2.6), sharey=True, squeeze=False)
@@ -184,7 +186,7 @@ def bump_response(
 ) -> pathlib.Path:
     """Time responses to the half-sine bump in the style of thesis figures 6.14-6.17 (`model`
     ``"half"`` or ``"quarter"``; the quarter car has no pitch panel)."""
-    plt = _pyplot()
+    plt = pyplot()
     half = model == "half"
     panels: list[tuple[str, int | None, str, float]] = [("heave_acc", None, "body heave acceleration (m/s$^2$)", 1.0)]
     if half:
@@ -229,7 +231,7 @@ def transmissibility(
 ) -> pathlib.Path:
     """Transmissibility of acceleration, body (at the mount) over wheel, as thesis figure 6.18
     (the half car's rear suspension by default)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 5.5))
     for name in _response_policies(traces):
         tr = traces[name]

@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import extras
 from ..policies import agents, baselines
-from . import preview_mpc
+from . import plots, preview_mpc
 from .bound import clairvoyant_bound
 from .evaluation import evaluate
 from .suite import TUNED_SUFFIX, Suite
@@ -139,11 +139,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 def plot(rows: list[dict[str, Any]], path: pathlib.Path) -> None:
     """``preview.png``: gap closed against preview time, the references as horizontal lines."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = plots.pyplot()
     fig, ax = plt.subplots(figsize=(9.5, 4.8))
     previews = sorted({r["preview_s"] for r in rows})
     for policy, style in (("preview_mpc", "-o"), ("clipped_preview_lqr", "-s")):

@@ -15,8 +15,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from .. import extras
+from ..benchmark import plots
 from ..benchmark.evaluation import evaluate
-from .train import EVAL_SEED
+from .train import validation_seeds
 
 #: The laws drawn as horizontal lines, on each run's own validation episodes.
 LAWS = ("passive", "passive:tuned", "skyhook_on_off:tuned", "clipped_lqr:tuned", "clipped_lqg:tuned")
@@ -57,7 +58,7 @@ def read_run(directory: pathlib.Path, label: str | None = None) -> Run:
         label=label or (directory.parent.name if directory.suffix == ".json" else directory.name),
         env_id=env_id,
         env_kwargs=env_kwargs,
-        eval_seeds=tuple(range(EVAL_SEED, EVAL_SEED + episodes)),
+        eval_seeds=tuple(validation_seeds(episodes)),
         points=points,
     )
 
@@ -65,12 +66,14 @@ def read_run(directory: pathlib.Path, label: str | None = None) -> Run:
 def law_returns(runs: Sequence[Run], laws: Sequence[str] = LAWS) -> dict[str, float]:
     """Mean return of each law on the runs' validation episodes, which must be the same for
     every run (the same env, keywords but the observation, and seeds)."""
+
+    def episodes(run: Run) -> tuple[Any, ...]:
+        # The laws do not read the agent's observation: its mode does not change their returns.
+        return run.env_id, run.eval_seeds, {k: v for k, v in run.env_kwargs.items() if k != "observation_mode"}
+
     first = runs[0]
-    common = {k: v for k, v in first.env_kwargs.items() if k != "observation_mode"}
     for run in runs[1:]:
-        if (run.env_id, run.eval_seeds) != (first.env_id, first.eval_seeds) or common != {
-            k: v for k, v in run.env_kwargs.items() if k != "observation_mode"
-        }:
+        if episodes(run) != episodes(first):
             raise ValueError(f"invalid runs: {run.label!r} validates on other episodes than {first.label!r}")
     return {law: float(evaluate(law, first.env_id, first.env_kwargs, list(first.eval_seeds))["return"].mean()) for law in laws}
 
@@ -90,11 +93,7 @@ def write_csv(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -
 def plot(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -> None:
     """Two panels, validation return against env-steps and against wall time, the laws as
     horizontal lines."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = plots.pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
     # The runs in tab10's colours, the laws in shades of grey, darker for the better laws.
     greys = plt.get_cmap("Greys")
@@ -135,8 +134,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     labels = args.labels.split(",") if args.labels else [None] * len(args.runs)
     if len(labels) != len(args.runs):
         parser.error(f"argument --labels: {len(labels)} labels for {len(args.runs)} runs")
-    if not args.no_plot and extras.missing("matplotlib"):
-        parser.error(f"the plot needs matplotlib, which is not installed: {extras.install_hint(['matplotlib'])} (or --no-plot)")
+    if not args.no_plot:
+        try:
+            extras.require("the plot", "matplotlib")
+        except extras.MissingExtraError as error:
+            parser.error(f"{error} (or --no-plot)")
     try:
         runs = [read_run(directory, label) for directory, label in zip(args.runs, labels)]
     except ValueError as error:

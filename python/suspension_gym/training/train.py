@@ -36,6 +36,11 @@ ALGORITHMS = ("ppo", "sac", "td3", "cmaes")
 EVAL_SEED = 10_000_000
 
 
+def validation_seeds(episodes: int) -> list[int]:
+    """The seeds of the `episodes` validation episodes of every evaluation during training."""
+    return list(range(EVAL_SEED, EVAL_SEED + episodes))
+
+
 def _parse_kwargs(pairs: list[str]) -> dict[str, Any]:
     """``key=value`` pairs, values parsed as JSON when possible (numbers, lists, bools)."""
     out: dict[str, Any] = {}
@@ -635,7 +640,7 @@ def _train_cmaes(
         print(message, file=sys.stderr, flush=True)
 
     start = time.time()
-    eval_seeds = list(range(EVAL_SEED, EVAL_SEED + args.eval_episodes))
+    eval_seeds = validation_seeds(args.eval_episodes)
     result = cmaes.search(
         args.env_id,
         env_kwargs,
