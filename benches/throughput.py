@@ -370,7 +370,8 @@ def profile_phases(binary: pathlib.Path, model: str, n: int = 1024, seconds: flo
     """Where the engine's time goes: ``perf record`` (cpu-clock samples; the hardware counters are
     often not exposed in a virtual machine) of the engine alone at N = ``n``, 1 thread, and the
     kernel's samples attributed to the phases of the control step by their inline chains.
-    Returns ``{"kernel": percent of all samples in the kernel, "phases": {phase: percent of all}}``."""
+    Returns ``{"kernel": percent of all samples in the kernel, "phases": {phase: percent of all}}``
+    (and ``"annotated_percent"``, the sum of the kernel's per-instruction percentages)."""
     steps = _steps_for(n, seconds, 3_000_000 if model != "full" else 2_000_000)
     with tempfile.TemporaryDirectory() as tmp:
         data = str(pathlib.Path(tmp) / "perf.data")
@@ -400,7 +401,15 @@ def profile_phases(binary: pathlib.Path, model: str, n: int = 1024, seconds: flo
         check=True,
     ).stdout
     phases = attribute_samples(annotate, lines)
-    return {"kernel": share, "kernel_symbol": symbol, "phases": {k: v * share / 100 for k, v in phases.items()}}
+    # perf annotate's per-instruction percentages of the symbol are rounded and need not add up
+    # to 100 (they came to 103 on a loaded machine): the phases are their shares of the sum.
+    annotated = sum(phases.values())
+    return {
+        "kernel": share,
+        "kernel_symbol": symbol,
+        "annotated_percent": annotated,
+        "phases": {k: v * share / annotated for k, v in phases.items()},
+    }
 
 
 def run(
