@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import pathlib
+import re
 import subprocess
 import sys
 
@@ -53,6 +54,28 @@ def test_the_curves_are_the_runs_evaluations_and_the_laws_returns(runs, tmp_path
     for law, value in laws.items():
         assert value == pytest.approx(benchmark.evaluate(law, HALF_CAR_ID, kwargs, seeds)["return"].mean(), abs=0.006)
     assert (out / "learning_curves.png").stat().st_size > 10_000
+    with open(out / "learning_budgets.csv") as f:
+        passes = list(csv.DictReader(f))
+    assert [(row["run"], row["law"]) for row in passes] == [(r, law) for r in ("scratch sensors", "scratch full") for law in laws]
+    for row in passes:
+        assert float(row["law_return"]) == pytest.approx(laws[row["law"]], abs=0.006)
+        above = [r for r in rows if r["run"] == row["run"] and float(r["mean_return"]) > float(row["law_return"])]
+        if above:
+            first = above[0]
+            assert (row["first_passed_at_timesteps"], row["wall_time_s"]) == (first["timesteps"], first["wall_time_s"])
+            assert row["mean_return"] == first["mean_return"]
+        else:
+            assert row["first_passed_at_timesteps"] == row["wall_time_s"] == row["mean_return"] == ""
+    assert any(row["first_passed_at_timesteps"] == "" for row in passes)  # the tiny runs pass no tuned LQ law
+    table = (out / "learning_budgets.md").read_text().splitlines()
+    header = r"\| run \| " + "".join(rf"{re.escape(law)} \(-\d+\.\d\) \| " for law in laws) + r"last evaluation \|"
+    assert re.fullmatch(header, table[0])
+    for label, line in zip(("scratch sensors", "scratch full"), table[2:], strict=True):
+        mine = [row for row in passes if row["run"] == label]
+        assert line.startswith(f"| {label} | ") and line.count("not passed") == sum(not r["wall_time_s"] for r in mine)
+        for row in mine:
+            if row["wall_time_s"]:
+                assert f"{int(row['first_passed_at_timesteps']) / 1e6:.3g} M, {float(row['wall_time_s']):.0f} s" in line
 
 
 def refused(capsys, argv: list[str]) -> str:
@@ -100,10 +123,13 @@ def test_a_ppo_runs_evaluations_are_timed_and_drawn(tmp_path):
 
 
 def test_the_recorded_curves_are_the_recorded_runs(tmp_path):
-    """baselines/results/learning: the CSV is what the command gives on the runs' records kept
-    beside it (the laws' lines on today's code)."""
+    """baselines/results/learning: the CSVs and the budgets table are what the command gives on
+    the runs' records kept beside it (the laws' lines on today's code): a run of each algorithm
+    the CLI offers."""
     recorded = pathlib.Path(__file__).resolve().parents[2] / "baselines" / "results" / "learning"
     runs = sorted((recorded / "runs").iterdir())
-    assert [run.name for run in runs] == [f"{mode}_seed{seed}" for mode in ("full", "sensors") for seed in range(3)]
+    scratch = [f"{mode}_seed{seed}" for mode in ("full", "sensors") for seed in range(3)]
+    assert [run.name for run in runs] == sorted([*scratch, "ppo_seed0", "sac_seed0", "td3_seed0"])
     assert curves.main([*map(str, runs), "--no-plot", "--out", str(tmp_path)]) == 0
-    assert (tmp_path / "learning_curves.csv").read_text() == (recorded / "learning_curves.csv").read_text()
+    for name in ("learning_curves.csv", "learning_budgets.csv", "learning_budgets.md"):
+        assert (tmp_path / name).read_text() == (recorded / name).read_text(), name

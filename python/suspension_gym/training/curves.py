@@ -1,7 +1,8 @@
 """Learning curves of training runs: each run's validation returns against env-steps and against
 wall time, with the classical laws on the same validation episodes as horizontal lines.
 ``python -m suspension_gym.training.curves RUN [RUN ...] --out DIR`` writes
-``learning_curves.csv`` and ``learning_curves.png``. Reference: docs/training.md, "Learning from
+``learning_curves.csv``, ``learning_curves.png`` and ``learning_budgets.csv`` / ``.md`` (when
+each run first passed each law). Reference: docs/training.md, "Learning from
 scratch". The plot requires the ``benchmark`` extra (matplotlib)."""
 
 from __future__ import annotations
@@ -90,6 +91,60 @@ def write_csv(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -
             writer.writerow([law, "", "", f"{value:.2f}"])
 
 
+def budgets(runs: Sequence[Run], laws: dict[str, float]) -> list[dict[str, Any]]:
+    """Per run and law, the first evaluation whose validation return is above the law's (None
+    where no evaluation is): ``{"run", "law", "law_return", "timesteps", "wall_time_s",
+    "mean_return"}``."""
+    rows = []
+    for run in runs:
+        for law, value in laws.items():
+            first = next((p for p in run.points if p[2] > value), None)
+            steps, wall, mean = first if first is not None else (None, None, None)
+            rows.append(
+                {"run": run.label, "law": law, "law_return": value, "timesteps": steps, "wall_time_s": wall, "mean_return": mean}
+            )
+    return rows
+
+
+def write_budgets(path: pathlib.Path, rows: Sequence[dict[str, Any]]) -> None:
+    """:func:`budgets` as a CSV, empty cells where a run never passed the law."""
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["run", "law", "law_return", "first_passed_at_timesteps", "wall_time_s", "mean_return"])
+        for row in rows:
+            passed = row["timesteps"] is not None
+            writer.writerow(
+                [
+                    row["run"],
+                    row["law"],
+                    f"{row['law_return']:.2f}",
+                    row["timesteps"] if passed else "",
+                    f"{row['wall_time_s']:.1f}" if passed else "",
+                    f"{row['mean_return']:.2f}" if passed else "",
+                ]
+            )
+
+
+def budgets_markdown(runs: Sequence[Run], laws: dict[str, float], rows: Sequence[dict[str, Any]]) -> str:
+    """:func:`budgets` as a Markdown table, one row per run: where it first passed each law
+    (env-steps and wall time), and its last evaluation."""
+
+    def cell(steps: int, wall: float) -> str:
+        return f"{steps / 1e6:.3g} M, {wall:.0f} s"
+
+    header = ["run", *(f"{law} ({value:.1f})" for law, value in laws.items()), "last evaluation"]
+    lines = ["| " + " | ".join(header) + " |", "|---|" + "---:|" * (len(header) - 1)]
+    for run in runs:
+        passed = {row["law"]: row for row in rows if row["run"] == run.label}
+        cells = [
+            "not passed" if passed[law]["timesteps"] is None else cell(passed[law]["timesteps"], passed[law]["wall_time_s"])
+            for law in laws
+        ]
+        steps, wall, value = run.points[-1]
+        lines.append("| " + " | ".join([run.label, *cells, f"{cell(steps, wall)}: {value:.1f}"]) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def plot(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -> None:
     """Two panels, validation return against env-steps and against wall time, the laws as
     horizontal lines."""
@@ -103,8 +158,10 @@ def plot(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -> Non
             axis.plot([p[index] for p in run.points], [p[2] for p in run.points], marker=".", color=f"C{k % 10}", label=run.label)
         for law, value in laws.items():
             axis.axhline(value, color=shades[law], linestyle="--", linewidth=1.2, label=law)
-        axis.set_xlabel(xlabel)
-        axis.grid(alpha=0.3)
+        # Logarithmic: the algorithms' budgets differ a hundredfold (CMA-ES's 340 M env-steps, PPO's 4 M).
+        axis.set_xscale("log")
+        axis.set_xlabel(f"{xlabel}, log scale")
+        axis.grid(alpha=0.3, which="both")
     axes[0].set_ylabel(f"mean return, {len(runs[0].eval_seeds)} validation episodes")
     # Down to the lowest law (the passive car), not to the first evaluations far below it, unless
     # a run has no evaluation above that law.
@@ -128,8 +185,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("runs", nargs="+", type=pathlib.Path, help="training run directories (the training CLI's --out)")
     parser.add_argument("--labels", help="comma-separated labels of the runs (default: the directories' names)")
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("."), help="directory for the CSV and the PNG")
-    parser.add_argument("--no-plot", action="store_true", help="the CSV only")
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("."), help="directory for the CSVs and the PNG")
+    parser.add_argument("--no-plot", action="store_true", help="the CSVs only")
     args = parser.parse_args(argv)
     labels = args.labels.split(",") if args.labels else [None] * len(args.runs)
     if len(labels) != len(args.runs):
@@ -153,6 +210,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"argument runs: {error}")
     args.out.mkdir(parents=True, exist_ok=True)
     write_csv(args.out / "learning_curves.csv", runs, laws)
+    passes = budgets(runs, laws)
+    write_budgets(args.out / "learning_budgets.csv", passes)
+    (args.out / "learning_budgets.md").write_text(budgets_markdown(runs, laws, passes))
     if not args.no_plot:
         plot(args.out / "learning_curves.png", runs, laws)
     return 0
