@@ -7,8 +7,9 @@
 //! The modules: [`vehicle`] (what each model is made of, its equations of motion, parameters,
 //! dampers), `road` (ISO 8608 roads and the bump), `integrate` (the one RK4), `control` (the
 //! control laws, the clipped LQR, the baseline policies), `metrics`, `simulate`, `env` (the
-//! batched stepping engine) and `keywords` (the keyword arguments of every entry point). The
-//! public API is the curated list below.
+//! batched stepping engine), `rollout` (episodes under a policy, stepped in Rust) and
+//! `keywords` (the keyword arguments of every entry point). The public API is the curated list
+//! below.
 
 mod control;
 mod env;
@@ -19,6 +20,7 @@ mod metrics;
 mod random;
 mod real;
 mod road;
+mod rollout;
 mod serial;
 mod simulate;
 pub mod vehicle;
@@ -51,5 +53,6 @@ pub use metrics::transmissibility;
 pub use nalgebra;
 pub use real::{Lanes, Real};
 pub use road::{Bump, Iso8608, IsoRoad, RoadSpec, SpectralWeighting, SynthScratch, road_key};
+pub use rollout::{EpisodeRecord, run_episodes};
 pub use simulate::{SimulationConfig, SimulationResult, simulate};
 pub use vehicle::{DamperModel, ModelKind, ModelShape, VehicleParams};

@@ -4,7 +4,8 @@
 //! all parsing and validation.
 
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadwriteArray1, PyReadwriteArray2,
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadwriteArray1,
+    PyReadwriteArray2,
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -12,11 +13,12 @@ use pyo3::types::{PyBytes, PyDict};
 
 use env_core::{
     AnyEngine, AutoresetMode, EngineBuffers, EnvConfig, EnvKind, Seeds, StepBuffers, TRACE_FIELDS,
-    TRACE_WHEEL_FIELDS, new_engine,
+    TRACE_WHEEL_FIELDS, new_engine, run_episodes,
 };
 
 use crate::convert::{array, kwargs, model_kind, per_wheel, read_actions, read_seeds, value_error};
 use crate::facts::EnvFacts;
+use crate::policy::Policy;
 
 /// Build the engine of `model` for an environment of `kind` from its keywords.
 fn build(
@@ -396,6 +398,54 @@ impl VectorEngine {
         let (engine, actions) = (&mut self.engine, &self.actions);
         py.detach(|| engine.step(actions, buffers))
             .map_err(value_error)
+    }
+
+    /// Step every sub-environment, just reset to the observations `obs` (N x obs_dim float32,
+    /// the last step's on return), until each has ended one episode, `policy` acting in Rust at
+    /// every step (`env_core::run_episodes`). Returns the episodes' returns (N), their values
+    /// (N x len(info_names)), the actions stepped (N x steps x n_dampers float32, NaN after a
+    /// row's end; None unless `record_actions`) and the last step's terminated and truncated
+    /// flags (N each).
+    #[pyo3(signature = (policy, obs, record_actions=false))]
+    #[allow(clippy::type_complexity)]
+    fn run_episodes<'py>(
+        &mut self,
+        py: Python<'py>,
+        mut policy: PyRefMut<'_, Policy>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        record_actions: bool,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray2<f64>>,
+        Option<Bound<'py, PyArray3<f32>>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+    )> {
+        let obs = obs
+            .as_slice_mut()
+            .map_err(|_| PyValueError::new_err("invalid `obs`: must be a contiguous buffer"))?;
+        let (engine, law) = (&mut self.engine, policy.observation_policy());
+        let record = py
+            .detach(|| run_episodes(engine.as_mut(), law, obs, record_actions))
+            .map_err(value_error)?;
+        let n = self.engine.n_envs();
+        let width = self.engine.config().info_names().len();
+        let dampers = self.engine.config().n_dampers();
+        let infos = numpy::ndarray::Array2::from_shape_vec((n, width), record.infos)
+            .expect("n x width values")
+            .into_pyarray(py);
+        let actions = record_actions.then(|| {
+            numpy::ndarray::Array3::from_shape_vec((n, record.steps, dampers), record.actions)
+                .expect("n x steps x dampers actions")
+                .into_pyarray(py)
+        });
+        Ok((
+            array(py, record.returns),
+            infos,
+            actions,
+            record.terminated.into_pyarray(py),
+            record.truncated.into_pyarray(py),
+        ))
     }
 
     /// Record sub-environment `index` at every physics step from now on (None to stop).

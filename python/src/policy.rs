@@ -18,6 +18,13 @@ pub struct Policy {
     obs: Vec<f32>,
 }
 
+impl Policy {
+    /// The law, for the engine's episode loop (`VectorEngine.run_episodes`).
+    pub(crate) fn observation_policy(&mut self) -> &mut ObservationPolicy {
+        &mut self.inner
+    }
+}
+
 /// A dict of names to numbers (or None) as core name/value pairs.
 fn number_map(name: &str, value: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<(String, f64)>> {
     match value.map(|p| to_value(name, p)).transpose()? {

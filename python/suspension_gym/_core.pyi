@@ -234,6 +234,13 @@ class VectorEngine:
     ) -> None:
         """Step every sub-environment under ``actions`` (N x n_dampers), writing the results
         into the buffers; invalid actions raise ``ValueError`` and change nothing."""
+    def run_episodes(
+        self, policy: Policy, obs: _F32, record_actions: bool = False
+    ) -> tuple[_F64, _F64, _F32 | None, _Bool, _Bool]:
+        """Step every sub-environment, just reset to ``obs`` (the last step's on return), until
+        each has ended one episode, ``policy`` acting in Rust: the returns (N), the episode
+        values (N x len(info_names)), the actions (N x steps x n_dampers, NaN after a row's
+        end; None unless ``record_actions``), the last step's terminated and truncated flags."""
     def set_trace(self, index: int | None = None) -> None:
         """Record sub-environment ``index`` at every physics step from now on (None to stop)."""
     def take_trace(self) -> dict[str, _F64]:

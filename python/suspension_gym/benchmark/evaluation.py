@@ -105,12 +105,21 @@ def evaluate(
         step[done] = np.nan
         recorded.append(step)
 
-    result: dict[str, Any] = run_episodes(venv, obs, lambda o: policy.predict(o)[0], record if record_actions else None)
+    native = venv.unwrapped
+    result: dict[str, Any] = {}
+    if isinstance(policy, baselines.Policy) and not native.facts.parameter_names:
+        # The law steps the episodes in Rust, the same arithmetic as the loop below. (With
+        # param_ranges the loop also collects the draws of episodes begun after an early end.)
+        result.update(native.run_episodes(policy.native, record_actions))
+        actions = result.pop("actions", None)
+    else:
+        result.update(run_episodes(venv, obs, lambda o: policy.predict(o)[0], record if record_actions else None))
+        actions = np.stack(recorded, axis=1) if record_actions else None
     if trace:
-        result["trace"] = venv.unwrapped.take_trace()
+        result["trace"] = native.take_trace()
     if record_actions:
-        result["actions"] = np.stack(recorded, axis=1)
-        result["normalize_actions"] = bool(venv.unwrapped.normalize_actions)
+        result["actions"] = actions
+        result["normalize_actions"] = bool(native.normalize_actions)
     venv.close()
     return result
 

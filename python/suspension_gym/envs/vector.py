@@ -152,6 +152,23 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
         reset = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask.copy()
         return (self._obs.copy() if self.copy else self._obs), self._parameter_infos(reset)
 
+    def run_episodes(self, policy: _core.Policy, record_actions: bool = False) -> dict[str, np.ndarray]:
+        """Step every sub-environment from its observation after a reset until each has ended
+        one episode, the native ``policy`` (``suspension_gym.baselines.Policy.native``) acting
+        in Rust at every step, with no Python call per step. Returns ``{<info name>: ...,
+        "return": ...}``, one value per row (the episode's values at its end), and with
+        ``record_actions`` also ``"actions"`` (rows x steps x dampers, float32, NaN after a
+        row's episode ended). The rows that end early are stepped on (with NEXT_STEP they
+        autoreset) until the last ends; step or reset as usual afterwards."""
+        returns, infos, actions, terminated, truncated = self._core.run_episodes(policy, self._obs, record_actions)
+        self._terminations[:], self._truncations[:] = terminated, truncated
+        self._ended = terminated | truncated
+        result: dict[str, np.ndarray] = {name: infos[:, j] for j, name in enumerate(self.info_names)}
+        result["return"] = returns
+        if actions is not None:
+            result["actions"] = actions
+        return result
+
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every sub-environment. NaN/inf or wrongly shaped actions raise ``ValueError``
         and change nothing."""

@@ -651,6 +651,12 @@ class Policy:
         return {"normalize_actions": self.normalize_actions, "observation_mode": self.observation_mode}
 
     @property
+    def native(self) -> _core.Policy:
+        """The law in Rust, which the native vector env can step whole episodes with
+        (:meth:`suspension_gym.envs.vector.SemiActiveVectorEnv.run_episodes`)."""
+        return self._policy
+
+    @property
     def is_stateful(self) -> bool:
         """Whether the policy keeps a state between calls (the clipped LQG's filter estimates)."""
         return self._policy.is_stateful

@@ -1,0 +1,119 @@
+//! One episode per sub-environment under a policy acting in Rust: the benchmark's evaluation
+//! loop (`suspension_gym.benchmark.evaluation.run_episodes`) without a call from Python per
+//! control step. Above both the engine ([`crate::env`]) and the policies ([`crate::control`]).
+
+use crate::control::policy::ObservationPolicy;
+use crate::env::{EngineBuffers, EnvEngine};
+use crate::error::{Error, Result};
+
+/// What [`run_episodes`] measured, one entry per sub-environment (row).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeRecord {
+    /// The sum of each row's rewards over its first episode.
+    pub returns: Vec<f64>,
+    /// Each row's per-episode values at the end of that episode, N x `info_names().len()`.
+    pub infos: Vec<f64>,
+    /// The actions stepped, N x `steps` x n_dampers, NaN at the steps after a row's episode
+    /// ended (the rows that ended early are stepped on until the last ends); empty unless
+    /// recorded.
+    pub actions: Vec<f32>,
+    /// Control steps taken: until the last row's episode ended.
+    pub steps: usize,
+    /// The terminated and truncated flags of the last step, N each.
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+}
+
+/// Step every sub-environment of `engine`, just reset to the observations `obs` (N x obs_dim),
+/// until each has ended one episode, `policy` choosing every step's actions from the step's
+/// observations; `obs` holds the last step's observations on return. The same arithmetic in
+/// the same order as the Python loop: returns are summed in f64 step by step, a row's episode
+/// values are taken from the step its episode ended in (zeros where the engine flagged none).
+pub fn run_episodes(
+    engine: &mut dyn EnvEngine,
+    policy: &mut ObservationPolicy,
+    obs: &mut [f32],
+    record_actions: bool,
+) -> Result<EpisodeRecord> {
+    let config = engine.config();
+    let (n, dampers, info_width) = (
+        engine.n_envs(),
+        config.n_dampers(),
+        config.info_names().len(),
+    );
+    if policy.obs_dim() != config.obs_dim() || policy.n_dampers() != dampers {
+        return Err(Error::invalid(
+            "policy",
+            format!(
+                "acts on {} observation entries and {} dampers; the environment has {} and {}",
+                policy.obs_dim(),
+                policy.n_dampers(),
+                config.obs_dim(),
+                dampers
+            ),
+        ));
+    }
+    if obs.len() != n * config.obs_dim() {
+        return Err(Error::invalid(
+            "obs",
+            format!("must hold {n} rows of {} entries", config.obs_dim()),
+        ));
+    }
+    let mut buffers = EngineBuffers::new(config, n);
+    buffers.obs.copy_from_slice(obs);
+    let mut actions = vec![0.0f32; n * dampers];
+    let mut returns = vec![0.0f64; n];
+    let mut infos = vec![f64::NAN; n * info_width];
+    let mut done = vec![false; n];
+    // Step-major while running (steps x N x dampers), row-major on return.
+    let mut stepped: Vec<f32> = Vec::new();
+    let mut steps = 0;
+    while !done.iter().all(|&d| d) {
+        policy.act(&buffers.obs, &mut actions)?;
+        if record_actions {
+            for (i, row) in actions.chunks(dampers).enumerate() {
+                if done[i] {
+                    stepped.extend(std::iter::repeat_n(f32::NAN, dampers));
+                } else {
+                    stepped.extend_from_slice(row);
+                }
+            }
+        }
+        engine.step(&actions, buffers.step_buffers())?;
+        steps += 1;
+        for i in 0..n {
+            if done[i] {
+                continue;
+            }
+            returns[i] += buffers.reward[i];
+            if buffers.terminated[i] || buffers.truncated[i] {
+                let row = &mut infos[i * info_width..(i + 1) * info_width];
+                if buffers.info_mask[i] {
+                    row.copy_from_slice(&buffers.info[i * info_width..(i + 1) * info_width]);
+                } else {
+                    row.fill(0.0);
+                }
+                done[i] = true;
+            }
+        }
+    }
+    obs.copy_from_slice(&buffers.obs);
+    let mut recorded = Vec::new();
+    if record_actions {
+        recorded.reserve(stepped.len());
+        for i in 0..n {
+            for t in 0..steps {
+                let at = (t * n + i) * dampers;
+                recorded.extend_from_slice(&stepped[at..at + dampers]);
+            }
+        }
+    }
+    Ok(EpisodeRecord {
+        returns,
+        infos,
+        actions: recorded,
+        steps,
+        terminated: buffers.terminated,
+        truncated: buffers.truncated,
+    })
+}

@@ -1,0 +1,111 @@
+"""`SemiActiveVectorEnv.run_episodes`: whole episodes under a baseline law stepped in Rust give
+bit for bit what the benchmark's Python loop (one `step` and one `predict` per control step)
+gives, for every law of every model at both gains, on the bump, with sensor noise and delay,
+the asymmetric damper, road preview and drawn roads; a policy of another env is refused and changes nothing."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from suspension_gym import ENV_IDS, HALF_CAR_ID, baselines
+from suspension_gym.benchmark import evaluation
+from suspension_gym.benchmark.robustness import SENSOR_NOISE
+
+
+def make(env_id: str, law: str, kwargs: dict, rows: int, gains: str = "thesis"):
+    venv = gym.make_vec(
+        env_id,
+        num_envs=rows,
+        vectorization_mode="vector_entry_point",
+        num_threads=1,
+        **kwargs,
+        **baselines.required_env_kwargs(law),
+    )
+    return venv, baselines.make(law, venv, gains=gains)
+
+
+def python_loop(env_id: str, law: str, kwargs: dict, seeds: list[int], gains: str = "thesis") -> dict:
+    venv, policy = make(env_id, law, kwargs, len(seeds), gains)
+    obs, _ = venv.reset(seed=seeds)
+    recorded = []
+
+    def record(obs, actions, done):
+        step = np.array(actions, dtype=np.float32).reshape(len(seeds), -1)
+        step[done] = np.nan
+        recorded.append(step)
+
+    result = evaluation.run_episodes(venv, obs, lambda o: policy.predict(o)[0], record)
+    result["actions"] = np.stack(recorded, axis=1)
+    return result
+
+
+def rust_loop(env_id: str, law: str, kwargs: dict, seeds: list[int], gains: str = "thesis") -> dict:
+    venv, policy = make(env_id, law, kwargs, len(seeds), gains)
+    venv.reset(seed=seeds)
+    return venv.unwrapped.run_episodes(policy.native, record_actions=True)
+
+
+def assert_same(fast: dict, slow: dict) -> None:
+    assert sorted(fast) == sorted(slow)
+    for key, values in slow.items():
+        assert values.dtype == fast[key].dtype, key
+        assert np.array_equal(fast[key], values, equal_nan=True), key
+
+
+@pytest.mark.parametrize("env_id", sorted(ENV_IDS.values()))
+def test_every_law_of_every_model_steps_the_python_loops_episodes(env_id):
+    kwargs = {"road_class_choices": ["A", "D"], "speed_kmh_range": [30.0, 110.0], "episode_duration": 1.0}
+    for law in baselines.names_for({}):
+        for gains in ("thesis", "tuned"):
+            seeds = [3, 4, 5, 6, 7]
+            assert_same(rust_loop(env_id, law, kwargs, seeds, gains), python_loop(env_id, law, kwargs, seeds, gains))
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"road": "bump", "speed_kmh": 100.0, "travel_limit": 0.04},
+        {
+            "road_class": "D",
+            "speed_kmh": 90.0,
+            "episode_duration": 1.0,
+            **{"observation_noise": SENSOR_NOISE, "observation_delay": 2},
+        },
+        {"road_class": "C", "speed_kmh": 60.0, "episode_duration": 1.0, "damper_model": "asymmetric", "compression_ratio": 0.5},
+        {"road_class": "C", "speed_kmh": 60.0, "episode_duration": 1.0, "preview_distance": 3.0},
+    ],
+    ids=["bump-short-travel", "noise-and-delay", "asymmetric", "preview"],
+)
+def test_the_episodes_are_the_python_loops_in_every_configuration(kwargs):
+    seeds = list(range(11, 20))
+    preview = ["clipped_preview_lqr"] if "preview_distance" in kwargs else []
+    for law in ("skyhook_on_off", "clipped_lqr", "clipped_lqg", *preview):
+        fast, slow = rust_loop(HALF_CAR_ID, law, kwargs, seeds), python_loop(HALF_CAR_ID, law, kwargs, seeds)
+        assert_same(fast, slow)
+
+
+def test_the_env_steps_on_as_usual_after_the_episodes():
+    venv, policy = make(HALF_CAR_ID, "skyhook_on_off", {"episode_duration": 0.2}, 3)
+    venv.reset(seed=0)
+    result = venv.unwrapped.run_episodes(policy.native)
+    assert "actions" not in result and result["return"].shape == (3,)
+    actions = np.zeros((3, 2), dtype=np.float32)
+    # NEXT_STEP: the rows that ended at the episodes' last step are reset by this one ...
+    _, rewards, terminated, truncated, _ = venv.step(actions)
+    assert not (terminated | truncated).any() and not rewards.any()
+    # ... and the next one steps their new episodes.
+    _, rewards, terminated, truncated, _ = venv.step(actions)
+    assert not (terminated | truncated).any() and (rewards < 0).all()
+
+
+def test_a_policy_of_another_env_is_refused_and_changes_nothing():
+    venv, _ = make(HALF_CAR_ID, "skyhook_on_off", {"episode_duration": 0.2}, 2)
+    quarter, other = make(ENV_IDS["quarter"], "skyhook_on_off", {}, 2)
+    obs, _ = venv.reset(seed=0)
+    state = venv.unwrapped.state(0)
+    with pytest.raises(ValueError, match="invalid `policy`: acts on .* the environment has"):
+        venv.unwrapped.run_episodes(other.native)
+    assert np.array_equal(venv.unwrapped.state(0), state)
+    assert np.array_equal(venv.unwrapped.run_episodes(make(HALF_CAR_ID, "skyhook_on_off", {}, 2)[1].native)["return"].shape, (2,))
