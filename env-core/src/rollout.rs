@@ -19,16 +19,19 @@ pub struct EpisodeRecord {
     pub actions: Vec<f32>,
     /// Control steps taken: until the last row's episode ended.
     pub steps: usize,
-    /// The terminated and truncated flags of the last step, N each.
+    /// The terminated flags of the last step, N.
     pub terminated: Vec<bool>,
+    /// The truncated flags of the last step, N.
     pub truncated: Vec<bool>,
 }
 
 /// Step every sub-environment of `engine`, just reset to the observations `obs` (N x obs_dim),
-/// until each has ended one episode, `policy` choosing every step's actions from the step's
-/// observations; `obs` holds the last step's observations on return. The same arithmetic in
-/// the same order as the Python loop: returns are summed in f64 step by step, a row's episode
-/// values are taken from the step its episode ended in (zeros where the engine flagged none).
+/// until each has ended one episode, `policy` (reset first: every row starts an episode)
+/// choosing every step's actions from the step's observations; `obs` holds the last step's
+/// observations on return. A policy made for another observation, action scale or number of
+/// dampers is refused before anything changes. The same arithmetic in the same order as the
+/// Python loop: returns are summed in f64 step by step, a row's episode values are taken from
+/// the step its episode ended in (zeros where the engine flagged none).
 pub fn run_episodes(
     engine: &mut dyn EnvEngine,
     policy: &mut ObservationPolicy,
@@ -41,15 +44,22 @@ pub fn run_episodes(
         config.n_dampers(),
         config.info_names().len(),
     );
-    if policy.obs_dim() != config.obs_dim() || policy.n_dampers() != dampers {
+    let names = config.observation_layout().names();
+    if policy.observation_names() != names.as_slice()
+        || policy.n_dampers() != dampers
+        || policy.normalize_actions() != config.normalize_actions
+    {
+        let units = |normalised: bool| if normalised { "[-1, 1]" } else { "N*s/m" };
         return Err(Error::invalid(
             "policy",
             format!(
-                "acts on {} observation entries and {} dampers; the environment has {} and {}",
-                policy.obs_dim(),
+                "acts on the observation [{}] with {} dampers in {}; the environment observes [{}] with {} dampers in {}: make the policy for this environment",
+                policy.observation_names().join(", "),
                 policy.n_dampers(),
-                config.obs_dim(),
-                dampers
+                units(policy.normalize_actions()),
+                names.join(", "),
+                dampers,
+                units(config.normalize_actions)
             ),
         ));
     }
@@ -59,6 +69,8 @@ pub fn run_episodes(
             format!("must hold {n} rows of {} entries", config.obs_dim()),
         ));
     }
+    // Every row starts its episode: a stateful policy (the LQG's filter) forgets earlier calls.
+    policy.reset();
     let mut buffers = EngineBuffers::new(config, n);
     buffers.obs.copy_from_slice(obs);
     let mut actions = vec![0.0f32; n * dampers];

@@ -1,13 +1,15 @@
 """`SemiActiveVectorEnv.run_episodes`: whole episodes under a baseline law stepped in Rust give
 bit for bit what the benchmark's Python loop (one `step` and one `predict` per control step)
 gives, for every law of every model at both gains, on the bump, with sensor noise and delay,
-the asymmetric damper, road preview and drawn roads; a policy of another env is refused and changes nothing."""
+the asymmetric damper, road preview and drawn roads; a policy of another env, an env not just
+reset and one that does not autoreset are refused, and change nothing."""
 
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.vector import AutoresetMode
 
 from suspension_gym import ENV_IDS, HALF_CAR_ID, baselines
 from suspension_gym.benchmark import evaluation
@@ -100,12 +102,39 @@ def test_the_env_steps_on_as_usual_after_the_episodes():
     assert not (terminated | truncated).any() and (rewards < 0).all()
 
 
-def test_a_policy_of_another_env_is_refused_and_changes_nothing():
-    venv, _ = make(HALF_CAR_ID, "skyhook_on_off", {"episode_duration": 0.2}, 2)
-    quarter, other = make(ENV_IDS["quarter"], "skyhook_on_off", {}, 2)
-    obs, _ = venv.reset(seed=0)
-    state = venv.unwrapped.state(0)
-    with pytest.raises(ValueError, match="invalid `policy`: acts on .* the environment has"):
-        venv.unwrapped.run_episodes(other.native)
-    assert np.array_equal(venv.unwrapped.state(0), state)
-    assert np.array_equal(venv.unwrapped.run_episodes(make(HALF_CAR_ID, "skyhook_on_off", {}, 2)[1].native)["return"].shape, (2,))
+def test_a_policy_of_another_env_and_an_env_not_just_reset_are_refused_and_change_nothing():
+    venv, policy = make(HALF_CAR_ID, "skyhook_on_off", {"episode_duration": 0.2}, 2)
+    native = venv.unwrapped
+    _, quarter = make(ENV_IDS["quarter"], "skyhook_on_off", {}, 2)
+    _, normalised = make(HALF_CAR_ID, "skyhook_on_off", {"normalize_actions": True}, 2)
+    _, full = make(HALF_CAR_ID, "skyhook_on_off", {"observation_mode": "full"}, 2)
+    venv.reset(seed=0)
+    state = native.state(0)
+    for other, what in ((quarter, "with 1 dampers"), (normalised, "in \\[-1, 1\\]"), (full, "tire_deflection_rear\\] with 2")):
+        with pytest.raises(ValueError, match=f"invalid `policy`: acts on the observation .*{what}"):
+            native.run_episodes(other.native)
+        assert np.array_equal(native.state(0), state)
+    first = native.run_episodes(policy.native)
+    with pytest.raises(ValueError, match="needs every sub-environment just reset; call reset"):
+        native.run_episodes(policy.native)
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 2), dtype=np.float32))
+    with pytest.raises(ValueError, match="just reset"):
+        native.run_episodes(policy.native)
+    venv.reset(seed=0)
+    assert np.array_equal(native.run_episodes(policy.native)["return"], first["return"])
+    disabled, law = make(HALF_CAR_ID, "skyhook_on_off", {"autoreset_mode": AutoresetMode.DISABLED}, 2)
+    disabled.reset(seed=0)
+    with pytest.raises(ValueError, match="invalid `autoreset_mode`: .* got DISABLED"):
+        disabled.unwrapped.run_episodes(law.native)
+
+
+def test_a_stateful_law_starts_every_call_afresh():
+    """The clipped LQG's filter: with sensor noise its rows do not look "at rest" at a reset,
+    so only the call's own reset restarts them; the same seeds give the same episodes twice."""
+    kwargs = {"road_class": "D", "speed_kmh": 90.0, "episode_duration": 0.5, "observation_noise": SENSOR_NOISE}
+    venv, policy = make(HALF_CAR_ID, "clipped_lqg", kwargs, 3)
+    venv.reset(seed=[1, 2, 3])
+    first = venv.unwrapped.run_episodes(policy.native)["return"]
+    venv.reset(seed=[1, 2, 3])
+    assert np.array_equal(venv.unwrapped.run_episodes(policy.native)["return"], first)

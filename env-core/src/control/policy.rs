@@ -149,6 +149,9 @@ trait RowPolicy: Send + Sync + std::fmt::Debug {
 #[derive(Debug)]
 pub struct ObservationPolicy {
     inner: Box<dyn RowPolicy>,
+    /// The observation entries it reads, in order, and whether it acts in [-1, 1].
+    observation_names: Vec<String>,
+    normalize_actions: bool,
 }
 
 fn find(names: &[String], name: &str) -> Result<usize> {
@@ -506,7 +509,21 @@ impl ObservationPolicy {
             }
         }
         let inner = setup.params.model.dispatch(Build { law, setup })?;
-        Ok(Self { inner })
+        Ok(Self {
+            inner,
+            observation_names: setup.observation_names.to_vec(),
+            normalize_actions: setup.normalize_actions,
+        })
+    }
+
+    /// The observation entries the policy reads, in order.
+    pub fn observation_names(&self) -> &[String] {
+        &self.observation_names
+    }
+
+    /// Whether its actions are normalised to [-1, 1] (else N*s/m).
+    pub fn normalize_actions(&self) -> bool {
+        self.normalize_actions
     }
 
     /// Length of an observation row.

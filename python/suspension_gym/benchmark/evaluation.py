@@ -107,7 +107,7 @@ def evaluate(
 
     native = venv.unwrapped
     result: dict[str, Any] = {}
-    if isinstance(policy, baselines.Policy) and not native.facts.parameter_names:
+    if type(policy) is baselines.Policy and not native.facts.parameter_names:
         # The law steps the episodes in Rust, the same arithmetic as the loop below. (With
         # param_ranges the loop also collects the draws of episodes begun after an early end.)
         result.update(native.run_episodes(policy.native, record_actions))

@@ -95,6 +95,8 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
         self._info_mask = np.zeros(num_envs, dtype=np.bool_)
         # Sub-environments whose episode ended at the last step (NEXT_STEP resets them at this one).
         self._ended = np.zeros(num_envs, dtype=np.bool_)
+        # Whether every sub-environment was reset and not stepped since (run_episodes needs it).
+        self._just_reset = False
 
     @property
     def num_threads(self) -> int:
@@ -147,6 +149,7 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
             mask = np.ascontiguousarray(mask)
         self._core.reset(self._obs, seed=seed, mask=mask)
         self._ended[:] = False if mask is None else self._ended & ~mask
+        self._just_reset = mask is None or bool(mask.all())
         if self.render_mode == "human":
             self.render()
         reset = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask.copy()
@@ -158,9 +161,19 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
         in Rust at every step, with no Python call per step. Returns ``{<info name>: ...,
         "return": ...}``, one value per row (the episode's values at its end), and with
         ``record_actions`` also ``"actions"`` (rows x steps x dampers, float32, NaN after a
-        row's episode ended). The rows that end early are stepped on (with NEXT_STEP they
-        autoreset) until the last ends; step or reset as usual afterwards."""
+        row's episode ended). The rows that end early are stepped on (they autoreset) until the
+        last ends; step or reset as usual afterwards. ValueError, and nothing changes, if a
+        sub-environment was stepped since the last reset, with ``autoreset_mode`` DISABLED, or
+        for a policy made for another observation or action scale."""
+        if not self._just_reset:
+            raise ValueError("invalid call: run_episodes needs every sub-environment just reset; call reset() first")
+        if self.autoreset_mode == AutoresetMode.DISABLED:
+            raise ValueError(
+                "invalid `autoreset_mode`: run_episodes steps the rows that ended until the last ends, "
+                "which needs NEXT_STEP or SAME_STEP, got DISABLED"
+            )
         returns, infos, actions, terminated, truncated = self._core.run_episodes(policy, self._obs, record_actions)
+        self._just_reset = False
         self._terminations[:], self._truncations[:] = terminated, truncated
         self._ended = terminated | truncated
         result: dict[str, np.ndarray] = {name: infos[:, j] for j, name in enumerate(self.info_names)}
@@ -182,6 +195,7 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
             self._info_mask,
             self._final_obs,
         )
+        self._just_reset = False
         infos: dict[str, Any] = self._episode_infos() if self._info_mask.any() else {}
         if self.facts.parameter_names:
             # The draws of the episodes that began in this step: with NEXT_STEP those that ended
