@@ -404,6 +404,8 @@ def profile_phases(binary: pathlib.Path, model: str, n: int = 1024, seconds: flo
     # perf annotate's per-instruction percentages of the symbol are rounded and need not add up
     # to 100 (they came to 103 on a loaded machine): the phases are their shares of the sum.
     annotated = sum(phases.values())
+    if not annotated > 0:
+        raise RuntimeError(f"perf annotate attributed no samples to the kernel ({symbol})")
     return {
         "kernel": share,
         "kernel_symbol": symbol,

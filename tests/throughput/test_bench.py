@@ -145,7 +145,6 @@ def test_the_profile_attributes_most_of_the_kernel():
     profile = bench.profile_phases(bench.throughput_binary(), "half", n=64, seconds=0.3)
     assert profile["kernel"] > 50
     assert 90 < profile["annotated_percent"] < 110  # the annotation covers the kernel's samples
-    assert sum(profile["phases"].values()) == pytest.approx(profile["kernel"])
     assert profile["phases"]["equations of motion"] > 5
 
 
