@@ -598,3 +598,43 @@ fn errors_name_their_keyword() {
         assert_eq!(err.name, name, "{args:?}: {err}");
     }
 }
+
+#[test]
+fn run_episodes_steps_rows_that_ended_early_on_without_counting_them() {
+    use crate::control::policy::ObservationPolicy;
+    use crate::control::{Controller, Law};
+    let config = settings(vec![], AutoresetMode::NextStep);
+    let names = config.observation_layout().names();
+    let law = Controller::Law(Law::from_name("skyhook_on_off", &[]).unwrap());
+    let mut policy = ObservationPolicy::new(law, &config.params, &names, false).unwrap();
+    let mut obs = vec![0.0; 3 * config.obs_dim()];
+    let mut clean = make_engine(config.clone(), 3, 1, 0);
+    clean.reset(Seeds::Base(0), None, &mut obs).unwrap();
+    let reference = crate::run_episodes(clean.as_mut(), &mut policy, &mut obs, true).unwrap();
+    // Sub-environment 1 blows up at the first step (see the test above), ends there, is reset
+    // by the next step and stepped on until the others end.
+    let mut typed = Engine::<2, 8>::new(config.clone(), 3, 1, 0).unwrap();
+    typed.reset(Seeds::Base(0), None, &mut obs).unwrap();
+    typed.chunks[0].state[1].set_lane(1, f64::NAN);
+    let mut broken: AnyEngine = Box::new(typed);
+    let record = crate::run_episodes(broken.as_mut(), &mut policy, &mut obs, true).unwrap();
+    let steps = config.episode_steps;
+    assert_eq!((record.steps, reference.steps), (steps, steps));
+    assert_eq!(record.returns[1], NON_FINITE_PENALTY);
+    assert_eq!(
+        [record.returns[0], record.returns[2]],
+        [reference.returns[0], reference.returns[2]]
+    );
+    let width = config.info_names().len();
+    let length = config
+        .info_names()
+        .iter()
+        .position(|n| n == "episode_length");
+    assert_eq!(record.infos[width + length.unwrap()], 1.0);
+    let row =
+        |r: &crate::EpisodeRecord, i: usize| r.actions[i * steps * 2..(i + 1) * steps * 2].to_vec();
+    let ended = row(&record, 1);
+    assert!(ended[..2].iter().all(|a| a.is_finite()) && ended[2..].iter().all(|a| a.is_nan()));
+    assert_eq!(row(&record, 0), row(&reference, 0));
+    assert!(!record.terminated[1] && record.truncated[0] && record.truncated[2]);
+}
