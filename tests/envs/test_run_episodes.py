@@ -1,8 +1,9 @@
 """`SemiActiveVectorEnv.run_episodes`: whole episodes under a baseline law stepped in Rust give
 bit for bit what the benchmark's Python loop (one `step` and one `predict` per control step)
-gives, for every law of every model at both gains, on the bump, with sensor noise and delay,
-the asymmetric damper, road preview and drawn roads; a policy of another env, an env not just
-reset and one that does not autoreset are refused, and change nothing."""
+gives, in `benchmark.evaluate`'s results, for every law of every model at both gains, on the
+bump, with sensor noise and delay, the asymmetric damper, road preview and drawn roads; a policy
+of another env, an env not just reset and one that does not autoreset are refused, and change
+nothing."""
 
 from __future__ import annotations
 
@@ -28,32 +29,39 @@ def make(env_id: str, law: str, kwargs: dict, rows: int, gains: str = "thesis"):
     return venv, baselines.make(law, venv, gains=gains)
 
 
+class PythonLoop:
+    """A law that is not a ``baselines.Policy``: ``evaluate`` steps it with the Python loop."""
+
+    def __init__(self, law: baselines.Policy) -> None:
+        self.law = law
+        self.env_kwargs = law.env_kwargs
+
+    def predict(self, observation):
+        return self.law.predict(observation)
+
+
+def episodes(env_id: str, law: str, kwargs: dict, seeds: list[int], gains: str, python: bool) -> dict:
+    """``benchmark.evaluate``'s result for the law (a fresh one each time), stepped in Rust or,
+    with `python`, by the Python loop."""
+    _, policy = make(env_id, law, kwargs, len(seeds), gains)
+    kwargs = {**kwargs, **baselines.required_env_kwargs(law)}
+    return evaluation.evaluate(PythonLoop(policy) if python else policy, env_id, kwargs, seeds, record_actions=True)
+
+
 def python_loop(env_id: str, law: str, kwargs: dict, seeds: list[int], gains: str = "thesis") -> dict:
-    venv, policy = make(env_id, law, kwargs, len(seeds), gains)
-    obs, _ = venv.reset(seed=seeds)
-    recorded = []
-
-    def record(obs, actions, done):
-        step = np.array(actions, dtype=np.float32).reshape(len(seeds), -1)
-        step[done] = np.nan
-        recorded.append(step)
-
-    result = evaluation.run_episodes(venv, obs, lambda o: policy.predict(o)[0], record)
-    result["actions"] = np.stack(recorded, axis=1)
-    return result
+    return episodes(env_id, law, kwargs, seeds, gains, python=True)
 
 
 def rust_loop(env_id: str, law: str, kwargs: dict, seeds: list[int], gains: str = "thesis") -> dict:
-    venv, policy = make(env_id, law, kwargs, len(seeds), gains)
-    venv.reset(seed=seeds)
-    return venv.unwrapped.run_episodes(policy.native, record_actions=True)
+    return episodes(env_id, law, kwargs, seeds, gains, python=False)
 
 
 def assert_same(fast: dict, slow: dict) -> None:
-    assert sorted(fast) == sorted(slow)
+    assert list(fast) == list(slow)
     for key, values in slow.items():
-        assert values.dtype == fast[key].dtype, key
-        assert np.array_equal(fast[key], values, equal_nan=True), key
+        values, other = np.asarray(values), np.asarray(fast[key])
+        assert values.dtype == other.dtype, key
+        assert np.array_equal(other, values, equal_nan=True), key
 
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS.values()))
