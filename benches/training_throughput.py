@@ -119,31 +119,34 @@ def sb3_default_run(algo: str, n_envs: int) -> Callable[[float], tuple[int, floa
     return run
 
 
-def contenders(guesses: dict[str, float]) -> list[Contender]:
+#: The CLI contenders: name, arguments, and a first guess of their rate (env-steps/s) that
+#: sizes their probe run.
+CLI_CONTENDERS = (
+    ("CMA-ES, the from-scratch recipe (train CLI)", CMAES_RECIPE, 300_000.0),
+    ("PPO, the one-minute recipe (train CLI)", PPO_MINUTE_RECIPE, 15_000.0),
+    ("PPO, the train CLI's defaults (64 envs)", PPO_CLI, 12_000.0),
+)
+
+
+def contenders(probe_seconds: float) -> list[Contender]:
+    """The CLI contenders, each sized by the rate of a probe run of ``probe_seconds``, then SB3's
+    defaults."""
+    out = []
+    for name, arguments, guess in CLI_CONTENDERS:
+        steps, wall = cli_run(arguments, guess)(probe_seconds)
+        out.append(Contender(name, cli_run(arguments, steps / max(wall, 1e-9))))
     return [
-        Contender("CMA-ES, the from-scratch recipe (train CLI)", cli_run(CMAES_RECIPE, guesses["cmaes"])),
-        Contender("PPO, the one-minute recipe (train CLI)", cli_run(PPO_MINUTE_RECIPE, guesses["ppo_minute"])),
-        Contender("PPO, the train CLI's defaults (64 envs)", cli_run(PPO_CLI, guesses["ppo_cli"])),
+        *out,
         Contender("SB3 PPO defaults, 64 envs", sb3_default_run("PPO", 64)),
         Contender("SB3 PPO defaults, 1 env", sb3_default_run("PPO", 1)),
         Contender("SB3 SAC defaults, 1 env", sb3_default_run("SAC", 1)),
     ]
 
 
-def probe_rates(seconds: float) -> dict[str, float]:
-    """Steps per second of the CLI recipes from short runs, to size the measured ones."""
-    guesses = {"cmaes": 300_000.0, "ppo_minute": 15_000.0, "ppo_cli": 12_000.0}
-    arguments = {"cmaes": CMAES_RECIPE, "ppo_minute": PPO_MINUTE_RECIPE, "ppo_cli": PPO_CLI}
-    for key, guess in guesses.items():
-        steps, wall = cli_run(arguments[key], guess)(seconds)
-        guesses[key] = steps / max(wall, 1e-9)
-    return guesses
-
-
 def measure(seconds: float, repeats: int) -> list[dict]:
     """Every contender ``repeats`` times, taken in turn (so that a change of the machine's load
     falls on all of them), the median rate of each."""
-    runs: list[Contender] = contenders(probe_rates(min(seconds, 5.0)))
+    runs = contenders(min(seconds, 5.0))
     rates: dict[str, list[float]] = {contender.name: [] for contender in runs}
     for _ in range(repeats):
         for contender in runs:
