@@ -139,6 +139,8 @@ pub struct EnvFacts {
     pub mr_force_scale: Option<f64>,
     /// The damper's lag time constant (s).
     pub damper_tau: f64,
+    /// Control steps between a measurement and the observation that shows it.
+    pub observation_delay: usize,
     /// Forward speed range (m/s), drawn uniformly per episode: (low, high), equal for a fixed
     /// speed.
     pub speed_range: (f64, f64),
@@ -192,6 +194,7 @@ impl EnvFacts {
             damper_model: config.options.damper.name(),
             mr_force_scale: config.options.damper.mr_force_scale(),
             damper_tau: config.damper_tau,
+            observation_delay: config.sensors.delay,
             speed_range: config.speed_range,
             preview_distance: config.preview.distance,
             preview_spacing: config.preview.spacing,

@@ -137,6 +137,7 @@ impl Policy {
         let damper_name: String = fact(facts, "damper_model")?;
         let compression_ratio: f64 = fact(facts, "compression_ratio")?;
         let mr_force_scale: Option<f64> = fact(facts, "mr_force_scale")?;
+        let observation_delay: usize = fact(facts, "observation_delay")?;
         let damper = env_core::damper_model(
             &damper_name,
             (damper_name == "asymmetric").then_some(compression_ratio),
@@ -203,6 +204,7 @@ impl Policy {
                 control_dt,
                 physics_dt,
                 damper,
+                observation_delay,
             },
         )
         .map_err(value_error)?;

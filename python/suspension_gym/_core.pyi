@@ -132,6 +132,9 @@ class EnvFacts:
     def damper_tau(self) -> float:
         """The damper's lag time constant (s)."""
     @property
+    def observation_delay(self) -> int:
+        """Control steps between a measurement and the observation that shows it."""
+    @property
     def speed_range(self) -> tuple[float, float]:
         """Forward speed range (m/s), drawn uniformly per episode (equal ends: a fixed speed)."""
     @property

@@ -90,11 +90,11 @@ def test_each_variant_changes_what_it_says_and_the_episodes_are_paired():
     ]
     assert mine == payload["return"].tolist()
     assert rows[("passive", "payload")]["mean_return"] != rows[("passive", "nominal")]["mean_return"]
-    # The clipped LQG cannot model the MR damper: refused, with the reason.
-    assert "clipped_lqg" in rows[("clipped_lqg", "mr")]["refused"]
-    assert not rows[("clipped_lqg", "delay")]["refused"]
+    # The clipped LQG runs under every variant (on the MR damper its filter models the
+    # coefficient the damper's inverse aims at).
+    assert not any(r["refused"] for r in rows.values())
     table = robustness.format_table(result)
-    assert "n/a" in table and table.count("\n") == 1 + len(policies)
+    assert table.count("\n") == 1 + len(policies)
 
 
 @pytest.mark.parametrize("env_id", [QUARTER_CAR_ID, HALF_CAR_ID, FULL_CAR_ID])

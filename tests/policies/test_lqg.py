@@ -257,6 +257,27 @@ def test_it_beats_passive_and_is_close_to_the_full_state_lqr_on_the_default_road
         assert result["clipped_lqg"] > 1.02 * result["clipped_lqr"], result
 
 
+def test_with_a_delay_it_predicts_over_it_and_on_the_mr_damper_it_runs():
+    # The state the late measurement shows, predicted over the delay (the engine's estimate of
+    # the past is the filter's; see the Rust test for exactness): on class C at 60 km/h with
+    # 20 ms delay, the LQG that knows the delay against the same design built for none, on the
+    # same episodes. Measured (seeds 20000000-20000007, tuned gains): -934.4 against -1076.9,
+    # passive -936.6; the MR damper (x 0.5) with the delay: -929.8, passive -971.4.
+    seeds = range(20_000_000, 20_000_008)
+    delayed = {"road_class": "C", "speed_kmh": 60.0, "observation_delay": 2}
+
+    def mean_return(build_kwargs, env_kwargs, name="clipped_lqg"):
+        pi = baselines.make(name, gym.make(HALF_CAR_ID, **build_kwargs), gains="tuned")
+        return benchmark.evaluate(pi, HALF_CAR_ID, env_kwargs, seeds)["return"].mean()
+
+    aware = mean_return(delayed, delayed)
+    unaware = mean_return({"road_class": "C", "speed_kmh": 60.0}, delayed)
+    passive = mean_return(delayed, delayed, "passive")
+    assert aware > unaware + 0.1 * abs(unaware) and aware > passive, (aware, unaware, passive)
+    mr = {**delayed, "damper_model": "mr", "mr_force_scale": 0.5}
+    assert mean_return(mr, mr) > mean_return(mr, mr, "passive")
+
+
 @pytest.mark.parametrize("road_class", ["A", "D"])
 def test_the_fixed_gain_keeps_the_error_stable_at_every_damping(road_class):
     # Error dynamics of the filter at a damping c held: (I - L C) Phi(c), Phi(c) = expm(A(c) dt).

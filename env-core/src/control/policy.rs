@@ -15,7 +15,7 @@ use super::lqr::ClippedPreviewLqr;
 use super::{Controller, DamperConstants, DamperSignals};
 use crate::env::SENSOR_SIGNALS;
 use crate::error::{Error, Result};
-use crate::vehicle::{DamperModel, ModelOptions, ModelVisitor, Vehicle, VehicleParams};
+use crate::vehicle::{DamperModel, ModelOptions, ModelVisitor, MrDamper, Vehicle, VehicleParams};
 
 /// What a baseline policy evaluates.
 #[derive(Clone, Debug, PartialEq)]
@@ -48,6 +48,9 @@ pub struct PolicySetup<'a> {
     /// compression (the observed stroke velocity < 0) that coefficient over the ratio, on the
     /// MR damper the voltage of [`crate::vehicle::MrDamper::voltage_for`] (then clipped).
     pub damper: DamperModel,
+    /// Control steps between a measurement and the observation that shows it (the
+    /// environment's `observation_delay`): the clipped LQG predicts over them.
+    pub observation_delay: usize,
 }
 
 /// The names of the law gains of a vehicle: per damper (with its corner's suffix, e.g.
@@ -97,6 +100,22 @@ pub fn law_constants(
     Ok(constants)
 }
 
+/// The coefficient (N*s/m) the MR damper `mr` acts with when commanded to act with `c` at
+/// stroke velocity `stroke_velocity` (m/s), as its documented inverse models it: its
+/// post-yield force at the voltage of [`MrDamper::voltage_for`] (clamped to its range) over the
+/// speed, kept within the hardware's [c_min, c_max] (the MR damper of the environments is
+/// scaled to about that range); `c` itself where the damper barely moves (below 1 mm/s the
+/// post-yield model does not apply).
+fn mr_coefficient(mr: &MrDamper, c: f64, stroke_velocity: f64, hardware: &DamperConstants) -> f64 {
+    let speed = stroke_velocity.abs();
+    let achieved = if speed < 1e-3 {
+        c
+    } else {
+        mr.post_yield_force(mr.voltage_for(c, stroke_velocity), speed) / speed
+    };
+    achieved.clamp(hardware.c_min, hardware.c_max)
+}
+
 #[derive(Clone, Debug)]
 enum TypedLaw<const W: usize, const S: usize> {
     Controller(Controller),
@@ -107,6 +126,14 @@ enum TypedLaw<const W: usize, const S: usize> {
         /// Whether a row's estimate belongs to the episode running (false: the next
         /// observation is an episode's first).
         started: Vec<bool>,
+        /// Control steps the measurements are late (`observation_delay`).
+        delay: usize,
+        /// Per batch row, the damping the filter models in effect over each of the last
+        /// `delay + 1` control periods, oldest first (N*s/m).
+        history: Vec<Vec<[f64; W]>>,
+        /// On the MR damper the filter's known input is the coefficient the law commanded
+        /// (the damping entries hold voltages); else the observation's damping entries.
+        commanded: Option<Vec<[f64; W]>>,
     },
     PreviewLqr {
         law: ClippedPreviewLqr,
@@ -259,27 +286,37 @@ impl<const W: usize, const S: usize> Typed<W, S> {
                 }
             }
             PolicyLaw::Lqg(lqg) => {
-                if options.mr().is_some() {
-                    return Err(Error::invalid(
-                        "damper_model",
-                        "clipped_lqg's filter models a damper of known coefficient (linear or asymmetric), not the MR damper's hysteresis",
-                    ));
-                }
                 if damping_index.is_none() {
                     // Say which entry is missing.
                     find(names, &damping_names[0])?;
                 }
-                let estimator = Estimator::new(
-                    lqg,
-                    params,
-                    setup.damper,
-                    setup.control_dt,
-                    setup.physics_dt,
-                )?;
+                if setup.observation_delay > crate::env::sensors::MAX_OBSERVATION_DELAY {
+                    return Err(Error::invalid(
+                        "observation_delay",
+                        format!(
+                            "must be at most {} control steps, got {}",
+                            crate::env::sensors::MAX_OBSERVATION_DELAY,
+                            setup.observation_delay
+                        ),
+                    ));
+                }
+                // The MR damper's force is modelled as the coefficient its inverse aims at
+                // (F = c V_rel): the filter's car has a linear damper.
+                let mr = options.mr().is_some();
+                let damper = if mr {
+                    DamperModel::Linear
+                } else {
+                    setup.damper
+                };
+                let estimator =
+                    Estimator::new(lqg, params, damper, setup.control_dt, setup.physics_dt)?;
                 TypedLaw::Lqg {
                     estimator: Box::new(estimator),
                     estimates: Vec::new(),
                     started: Vec::new(),
+                    delay: setup.observation_delay,
+                    history: Vec::new(),
+                    commanded: mr.then(Vec::new),
                 }
             }
         };
@@ -329,13 +366,21 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
     fn act(&mut self, obs: &[f32], episode_start: Option<&[bool]>, out: &mut [f32]) {
         let rows = obs.len() / self.obs_dim;
         if let TypedLaw::Lqg {
-            estimates, started, ..
+            estimates,
+            started,
+            history,
+            commanded,
+            ..
         } = &mut self.law
         {
             if estimates.len() != rows {
                 // Another batch: every row starts afresh.
                 *estimates = vec![[0.0; S]; rows];
                 *started = vec![false; rows];
+                *history = vec![Vec::new(); rows];
+                if let Some(c) = commanded {
+                    *c = vec![[0.0; W]; rows];
+                }
             }
             if let Some(flags) = episode_start {
                 for (s, &f) in started.iter_mut().zip(flags) {
@@ -349,6 +394,8 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
             .enumerate()
         {
             let value = |k: usize| row[k] as f64;
+            // The stroke velocities the delay-aware LQG predicts (None: the measured ones).
+            let mut lqg_stroke_velocity: Option<[f64; W]> = None;
             let c: [f64; W] = match &mut self.law {
                 TypedLaw::Controller(controller) => {
                     let signals: [DamperSignals<f64>; W] = std::array::from_fn(|w| {
@@ -378,6 +425,9 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
                     estimator,
                     estimates,
                     started,
+                    delay,
+                    history,
+                    commanded,
                 } => {
                     let y: [[f64; SIGNALS_PER_CORNER]; W] =
                         std::array::from_fn(|w| self.signal_index[w].map(value));
@@ -392,17 +442,59 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
                     if at_rest && damping.iter().all(|&k| row[k] == 0.0) {
                         started[r] = false;
                     }
-                    let in_effect: [f64; W] = std::array::from_fn(|w| {
-                        let k = &self.hardware[w];
-                        (k.c_min + value(damping[w]) * (k.c_max - k.c_min)).clamp(k.c_min, k.c_max)
-                    });
-                    let e = estimator.update(started[r].then_some(&estimates[r]), &in_effect, &y);
+                    let in_effect: [f64; W] = match commanded {
+                        Some(c) if started[r] => c[r],
+                        _ => std::array::from_fn(|w| {
+                            let k = &self.hardware[w];
+                            let fraction = if commanded.is_some() {
+                                0.0
+                            } else {
+                                value(damping[w])
+                            };
+                            (k.c_min + fraction * (k.c_max - k.c_min)).clamp(k.c_min, k.c_max)
+                        }),
+                    };
+                    // The history holds the damping over the last `delay + 1` periods, the
+                    // last one ending now; before an episode's start, the car stood at rest
+                    // with this damping.
+                    let past = &mut history[r];
+                    if !started[r] || past.len() != *delay + 1 {
+                        // (Or estimates handed over without their history: the damping of
+                        // the periods before is taken as today's.)
+                        past.clear();
+                        past.resize(*delay + 1, in_effect);
+                    } else {
+                        past.remove(0);
+                        past.push(in_effect);
+                    }
+                    // The measurement is `delay` periods old: the filter runs that far behind
+                    // (its damping then, `past[0]`), and the law acts on the estimate
+                    // predicted over the periods since, under the damping of each (a Kalman
+                    // predictor: the road's velocity is white, its expected change zero).
+                    let e = estimator.update(started[r].then_some(&estimates[r]), &past[0], &y);
                     estimates[r] = e;
                     started[r] = true;
-                    estimator
-                        .lqg
-                        .lqr
-                        .damping(&estimator.car, &self.constants, &e, &[0.0; W])
+                    let now = past[1..].iter().fold(e, |x, c| estimator.predict(&x, c));
+                    let c =
+                        estimator
+                            .lqg
+                            .lqr
+                            .damping(&estimator.car, &self.constants, &now, &[0.0; W]);
+                    if *delay > 0 {
+                        // The measured stroke velocities are as late as the rest: the
+                        // damper's command follows the predicted ones.
+                        let kin = estimator.car.kinematics(&now);
+                        lqg_stroke_velocity = Some(kin.stroke_velocity);
+                    }
+                    if let Some(cmd) = commanded {
+                        let v = lqg_stroke_velocity
+                            .unwrap_or(std::array::from_fn(|w| value(self.signal_index[w][1])));
+                        let mr = self.car.options.mr();
+                        cmd[r] = std::array::from_fn(|w| {
+                            mr.map_or(c[w], |mr| mr_coefficient(mr, c[w], v[w], &self.hardware[w]))
+                        });
+                    }
+                    c
                 }
                 TypedLaw::PreviewLqr {
                     law,
@@ -423,7 +515,9 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
                 let command = if passive {
                     self.car.constant_command_for(c[w])
                 } else {
-                    self.car.command_for(c[w], value(self.signal_index[w][1]))
+                    let v = lqg_stroke_velocity
+                        .map_or_else(|| value(self.signal_index[w][1]), |v| v[w]);
+                    self.car.command_for(c[w], v)
                 };
                 action[w] = self.action(w, command);
             }
@@ -438,8 +532,13 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
     }
 
     fn set_estimates(&mut self, values: &[f64]) -> Result<()> {
+        let hardware = self.hardware;
         let TypedLaw::Lqg {
-            estimates, started, ..
+            estimates,
+            started,
+            history,
+            commanded,
+            ..
         } = &mut self.law
         else {
             return Err(Error::invalid(
@@ -458,16 +557,24 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
             .map(|row| std::array::from_fn(|k| row[k]))
             .collect();
         *started = vec![true; estimates.len()];
+        history.resize(estimates.len(), Vec::new());
+        if let Some(c) = commanded {
+            c.resize(estimates.len(), hardware.map(|k| k.c_min));
+        }
         Ok(())
     }
 
     fn reset(&mut self) {
         if let TypedLaw::Lqg {
-            estimates, started, ..
+            estimates,
+            started,
+            history,
+            ..
         } = &mut self.law
         {
             estimates.clear();
             started.clear();
+            history.clear();
         }
     }
 }
@@ -492,6 +599,7 @@ impl ObservationPolicy {
                 control_dt: 0.01,
                 physics_dt: 0.001,
                 damper: DamperModel::Linear,
+                observation_delay: 0,
             },
         )
     }
@@ -646,6 +754,7 @@ mod tests {
             control_dt: 0.01,
             physics_dt: 0.001,
             damper: DamperModel::Linear,
+            observation_delay: 0,
         };
         let law = Controller::Law(Law::from_name("skyhook_on_off", &[]).unwrap());
         let mut pi =
@@ -695,6 +804,7 @@ mod tests {
             control_dt: 0.01,
             physics_dt: 0.001,
             damper: DamperModel::Linear,
+            observation_delay: 0,
         };
         let make = || ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg.clone()), &setup).unwrap();
         let rows: Vec<Vec<f32>> = (0..3)
@@ -777,8 +887,138 @@ mod tests {
             control_dt: 0.01,
             physics_dt: 0.001,
             damper: DamperModel::Linear,
+            observation_delay: 0,
         };
         let e = ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg), &setup).unwrap_err();
         assert!(e.message.contains("\"damping\""), "{e}");
+    }
+
+    /// With exact sensors and the true past state handed over, the LQG that sees every
+    /// measurement `delay` steps late acts as the one that sees it at once: it predicts the
+    /// state over the delay under the damping in effect.
+    #[test]
+    fn the_delay_aware_lqg_predicts_over_the_delay() {
+        use crate::control::lqg::sensor_outputs;
+        let p = VehicleParams::thesis_half();
+        let names = names(p.model);
+        let lqg = ClippedLqg::new(
+            (0..16).map(|k| 300.0 * ((k as f64) * 0.7).sin()).collect(),
+            vec![0.0; 80],
+            2,
+            8,
+        )
+        .unwrap();
+        let truth =
+            Estimator::<2, 8>::new(lqg.clone(), &p, DamperModel::Linear, 0.01, 0.001).unwrap();
+        let hardware = DamperConstants::of_vehicle(&p);
+        let fraction: Vec<f32> = [900.0, 1500.0]
+            .iter()
+            .zip(&hardware)
+            .map(|(c, k)| ((c - k.c_min) / (k.c_max - k.c_min)) as f32)
+            .collect();
+        // The damping as the policy decodes it from the observation.
+        let c: [f64; 2] = std::array::from_fn(|w| {
+            let k = &hardware[w];
+            k.c_min + fraction[w] as f64 * (k.c_max - k.c_min)
+        });
+        let mut x = vec![[0.02, -0.3, 0.005, 0.2, -0.01, 0.6, 0.004, -0.4]];
+        for _ in 0..12 {
+            let next = truth.predict(x.last().unwrap(), &c);
+            x.push(next);
+        }
+        let row = |k: usize| -> Vec<f32> {
+            let y = sensor_outputs(&truth.car, &x[k], &c, &[0.0; 2]);
+            let mut r: Vec<f32> = y.concat().iter().map(|v| *v as f32).collect();
+            r.extend(&fraction);
+            r
+        };
+        let policy = |delay| {
+            let setup = PolicySetup {
+                params: &p,
+                observation_names: &names,
+                normalize_actions: false,
+                gains: &[],
+                control_dt: 0.01,
+                physics_dt: 0.001,
+                damper: DamperModel::Linear,
+                observation_delay: delay,
+            };
+            ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg.clone()), &setup).unwrap()
+        };
+        // The estimates continue from the state before the (late) measurement: a row's
+        // measurement is taken from the state then, exactly (the gain does not correct it).
+        for delay in [1, 2, 3] {
+            let k = 10;
+            let (mut late, mut prompt) = (policy(delay), policy(0));
+            let (mut a, mut b) = ([0.0f32; 2], [0.0f32; 2]);
+            late.set_estimates(&x[k - delay - 1]).unwrap();
+            late.act(&row(k - delay), &mut a).unwrap();
+            prompt.set_estimates(&x[k - 1]).unwrap();
+            prompt.act(&row(k), &mut b).unwrap();
+            assert_eq!(a, b, "delay {delay}");
+            // The estimate it keeps is the measurement's time's.
+            assert_eq!(late.estimates().unwrap(), x[k - delay].to_vec());
+        }
+        assert_eq!(
+            ObservationPolicy::with_setup(
+                PolicyLaw::Lqg(lqg.clone()),
+                &PolicySetup {
+                    params: &p,
+                    observation_names: &names,
+                    normalize_actions: false,
+                    gains: &[],
+                    control_dt: 0.01,
+                    physics_dt: 0.001,
+                    damper: DamperModel::Linear,
+                    observation_delay: 1001,
+                }
+            )
+            .unwrap_err()
+            .name,
+            "observation_delay"
+        );
+    }
+
+    /// On the MR damper the LQG commands voltages, and its filter's known input is the
+    /// coefficient the damper's inverse aims at, within the hardware's range.
+    #[test]
+    fn the_lqg_commands_the_mr_damper_through_its_inverse() {
+        let p = VehicleParams::thesis_half();
+        let names = names(p.model);
+        let lqg = ClippedLqg::new(vec![400.0; 16], vec![0.05; 80], 2, 8).unwrap();
+        let mr = MrDamper::spencer_1997(0.5).unwrap();
+        let setup = PolicySetup {
+            params: &p,
+            observation_names: &names,
+            normalize_actions: false,
+            gains: &[],
+            control_dt: 0.01,
+            physics_dt: 0.001,
+            damper: DamperModel::Mr(mr.clone()),
+            observation_delay: 2,
+        };
+        let mut pi = ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg), &setup).unwrap();
+        let row: Vec<f32> = (0..names.len())
+            .map(|k| ((k as f32) * 0.37).sin() * 0.2)
+            .collect();
+        let mut a = [0.0f32; 2];
+        for _ in 0..5 {
+            pi.act(&row, &mut a).unwrap();
+            assert!(
+                a.iter().all(|v| (0.0..=mr.voltage_max as f32).contains(v)),
+                "{a:?}"
+            );
+        }
+        let hardware = DamperConstants::of_vehicle(&p);
+        for (c, v) in [(300.0, 0.0), (300.0, 0.3), (2800.0, -0.3), (1200.0, 0.05)] {
+            let k = mr_coefficient(&mr, c, v, &hardware[0]);
+            assert!(
+                (hardware[0].c_min..=hardware[0].c_max).contains(&k),
+                "{c} {v}: {k}"
+            );
+        }
+        // Where the inverse reaches the coefficient, it is the one modelled.
+        let k = mr_coefficient(&mr, 1500.0, 0.3, &hardware[0]);
+        assert!((k - 1500.0).abs() < 1e-6 * 1500.0, "{k}");
     }
 }

@@ -185,8 +185,7 @@ def run(
     kept in and reused from `cache`, see :func:`~suspension_gym.benchmark.evaluation.evaluate_cached`). Returns ``{"rows":
     [...], "episodes": [...], "conditions": [...], "variants": [...]}``: a row per policy and
     variant (mean return, its 95 % bootstrap interval over the seeds, the paired change against
-    nominal), or with ``"refused"`` the reason the policy cannot run there (e.g. the clipped LQG
-    on the MR damper, whose filter models a known coefficient)."""
+    nominal), or with ``"refused"`` the reason the policy cannot run there."""
     chosen = conditions(suite)
     episodes: list[dict[str, Any]] = []
     rows: list[dict[str, Any]] = []
@@ -285,8 +284,9 @@ def section(result: Mapping[str, Any]) -> list[str]:
         "makes the damper act with the coefficient it wants (the passive law: one command). The MR column changes "
         "several things at once: the damper's force range (at 0 V it exerts more than the thesis' c_min, so laws "
         "that command soft damping can gain), its driver's lag, its hysteresis and, for the agents, what their "
-        "action means. n/a: the policy refuses the variant (the clipped LQG's filter models a damper of known "
-        "coefficient, not the MR damper). The payload column draws a vehicle per episode from the episode's seed, "
+        "action means. The clipped LQG's filter models the damper and the delay the environment declares (on the MR "
+        "damper, the coefficient its inverse aims at): it is the one policy that knows the delay. n/a: the policy "
+        "refuses the variant. The payload column draws a vehicle per episode from the episode's seed, "
         "the same for every policy; a laden car rides better on the comfort terms (the heavier body accelerates "
         "less) and its dynamic tyre load is over a larger static one, while its sag brings the bump stops closer, "
         "so that column is read for the order of the policies as much as for their change. "

@@ -127,6 +127,11 @@ class EngineAttributes:
         return self.facts.mr_force_scale
 
     @property
+    def observation_delay(self) -> int:
+        """Control steps between a measurement and the observation that shows it (0: none)."""
+        return self.facts.observation_delay
+
+    @property
     def command_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The commands' bounds per damper, front first: (c_min, c_max) in N*s/m, or for the
         MR damper (0, 2.25) V."""

@@ -106,6 +106,7 @@ ENV_FACTS = (
     "damper_model",
     "compression_ratio",
     "mr_force_scale",
+    "observation_delay",
     "control_dt",
     "physics_dt",
     "speed_range",
