@@ -68,6 +68,8 @@ class Suite:
     frontier_alphas: tuple[float, ...] = FRONTIER_ALPHAS
     #: Environment keywords of every condition besides the road's (e.g. ``preview_distance``).
     env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+    #: The benchmark track the suite belongs to (:mod:`.tracks`; None: the default suites).
+    track: str | None = None
 
     def conditions(self) -> list[Condition]:
         out = self._road_conditions()
@@ -107,8 +109,9 @@ class Suite:
 
     def to_json(self) -> dict[str, Any]:
         fields = dataclasses.asdict(self)
-        if not self.env_kwargs:
-            del fields["env_kwargs"]
+        for optional in ("env_kwargs", "track"):
+            if not fields[optional]:
+                del fields[optional]
         return {**fields, "conditions": [dataclasses.asdict(c) for c in self.conditions()]}
 
     @property
@@ -141,7 +144,8 @@ class Suite:
         if self.bump_speeds_kmh:
             parts.append(f"the half-sine bump at {', '.join(f'{s:g}' for s in self.bump_speeds_kmh)} km/h")
         extra = "".join(f", {k}={v!r}" for k, v in self.env_kwargs.items())
-        return f"{self.model_name}, {' and '.join(parts) or 'no conditions'}, {self.episode_duration:g} s episodes{extra}"
+        track = f"the {self.track} track: " if self.track else ""
+        return f"{track}{self.model_name}, {' and '.join(parts) or 'no conditions'}, {self.episode_duration:g} s episodes{extra}"
 
 
 #: The reduced suite of ``--quick``.

@@ -22,6 +22,7 @@ import numpy as np
 
 from .. import ENV_IDS, __version__, _core, data
 from ..policies import baselines
+from . import tracks
 from .evaluation import evaluate
 
 #: The shipped tuned-gains file, relative to the source checkout: what the tuner writes by default.
@@ -113,8 +114,11 @@ class Recipe:
     validation_seeds: int = 16
     budget: int = 40
     episode_duration: float = 10.0
-    #: Environment keywords of every episode besides the road's (the preview laws' preview).
+    #: Environment keywords of every episode besides the road's (the preview laws' preview, or
+    #: a track's configuration).
     env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+    #: The benchmark track tuned for (:mod:`.tracks`; its entry of the file is its own).
+    track: str | None = None
 
     @property
     def env_id(self) -> str:
@@ -379,12 +383,17 @@ def run(recipe: Recipe, laws: Sequence[str], out: pathlib.Path, command: str, jo
         (
             e
             for e in data["entries"]
-            if e.get("model") == recipe.model and baselines.same_weights(e.get("reward_weights", {}), weights)
+            if e.get("model") == recipe.model
+            and baselines.same_weights(e.get("reward_weights", {}), weights)
+            and e.get("track") == recipe.track
         ),
         None,
     )
     if entry is None:
         entry = {"model": recipe.model, "preset": recipe.preset, "reward_weights": weights, "laws": {}}
+        if recipe.track is not None:
+            # baselines.make(..., gains="tuned") picks this entry for an env made with these keywords.
+            entry.update({"track": recipe.track, "env_kwargs": dict(recipe.env_kwargs)})
         data["entries"].append(entry)
     run_record = {
         "command": command,
@@ -401,11 +410,12 @@ def run(recipe: Recipe, laws: Sequence[str], out: pathlib.Path, command: str, jo
             "env": {"control_dt": facts["control_dt"], "travel_limit": facts["travel_limit"]},
         }
     )
-    if recipe.env_kwargs:
+    own_conditions = recipe.track is not None or not recipe.env_kwargs
+    if not own_conditions:
         # Tuned in other conditions than the entry's (e.g. with a preview): the recipe is the laws' own.
         for name in laws:
             records[name]["recipe"] = run_record
-    if not recipe.env_kwargs or "recipe" not in entry:
+    if own_conditions or "recipe" not in entry:
         entry.update(
             {
                 "recipe": run_record,
@@ -454,7 +464,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         'baselines.make(..., gains="tuned") reads them.',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    parser.add_argument("--model", choices=sorted(ENV_IDS), default=defaults.model, help="vehicle model")
+    parser.add_argument("--model", choices=sorted(ENV_IDS), default=None, help=f"vehicle model (default: {defaults.model})")
+    parser.add_argument(
+        "--track",
+        choices=tracks.NAMES,
+        default=None,
+        help="tune for a benchmark track: its model and environment, its laws by default, into its own entry",
+    )
     parser.add_argument(
         "--laws", help="comma-separated laws to tune (default: every law, the preview laws only with --preview-distance)"
     )
@@ -487,20 +503,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--jobs", type=_positive, default=1, help="laws tuned in parallel (processes)")
     args = parser.parse_args(argv)
     env_kwargs: dict[str, Any] = {}
+    track = tracks.get(args.track) if args.track is not None else None
+    model = args.model or defaults.model
+    if track is not None:
+        model = next(m for m, env_id in ENV_IDS.items() if env_id == track.env_id)
+        if args.model is not None and args.model != model:
+            parser.error(f"--model: the {track.name} track is of the {model} car, not the {args.model} car")
+        if args.preview_distance or args.preview_noise:
+            parser.error("--preview-distance: the track sets the environment; leave it out with --track")
+        env_kwargs = dict(track.env_kwargs)
     if args.preview_distance:
         env_kwargs["preview_distance"] = args.preview_distance
         if args.preview_noise:
             env_kwargs["preview_noise"] = args.preview_noise
     elif args.preview_noise:
         parser.error("--preview-noise: applies to a preview: give --preview-distance > 0 too")
-    laws = list(baselines.names_for(env_kwargs)) if args.laws is None else [n.strip() for n in args.laws.split(",") if n.strip()]
+    if args.laws is not None:
+        laws = [n.strip() for n in args.laws.split(",") if n.strip()]
+    elif track is not None:
+        laws = list(track.tuned_laws)
+    else:
+        laws = list(baselines.names_for(env_kwargs))
     unknown = [n for n in laws if n not in baselines.NAMES]
     if unknown or not laws:
         parser.error(f"--laws: unknown law(s) {', '.join(unknown) or '(none given)'}; known: {', '.join(baselines.NAMES)}")
     if not (args.episode_duration > 0 and math.isfinite(args.episode_duration)):
         parser.error("--episode-duration: must be a number > 0")
     recipe = Recipe(
-        model=args.model,
+        model=model,
         reward_weights=args.reward_weights,
         preset=args.preset,
         search_seeds=args.search_seeds,
@@ -508,6 +538,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         budget=args.budget,
         episode_duration=args.episode_duration,
         env_kwargs=env_kwargs,
+        track=track.name if track is not None and track.own_gains else None,
     )
     try:
         _check_weights(recipe)
@@ -518,7 +549,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--out is required outside the source checkout (the default, {out}, is the checkout's shipped file)")
     command = shlex.join(["python", "-m", "suspension_gym.tune", *(sys.argv[1:] if argv is None else argv)])
     result = run(recipe, laws, out, command, jobs=args.jobs)
-    print(f"tune: {len(laws)} law(s) of the {args.model} car in {result['wall_time_s']:.1f} s -> {out}")
+    print(f"tune: {len(laws)} law(s) of the {model} car in {result['wall_time_s']:.1f} s -> {out}")
     return 0
 
 

@@ -359,8 +359,7 @@ def design_road(env: Any) -> dict[str, float]:
     else ``road_class``; and ``speed_kmh``, or the middle of ``speed_kmh_range`` (the intensity
     is linear in the speed). Missing keywords take the env's defaults (class C, 60 km/h); a
     bump or flat road takes class C at the env's speed (the filter needs some process noise)."""
-    spec = getattr(env, "spec", None) or getattr(getattr(env, "unwrapped", env), "spec", None)
-    kwargs = dict(getattr(spec, "kwargs", None) or {})
+    kwargs = spec_kwargs(env)
     if kwargs.get("road", "iso8608") != "iso8608":
         gd_n0 = _core.class_gd_n0(DEFAULT_DESIGN_ROAD["road_class"])
     elif kwargs.get("gd_n0") is not None:
@@ -496,15 +495,41 @@ def same_weights(a: Mapping[str, float], b: Mapping[str, float]) -> bool:
     return all(math.isclose(float(a.get(k, 0.0)), float(b.get(k, 0.0)), rel_tol=1e-12, abs_tol=0.0) for k in set(a) | set(b))
 
 
+def spec_kwargs(env: Any) -> dict[str, Any]:
+    """The keywords `env` (single or vector, behind any wrappers) was made with: its gymnasium
+    ``spec``'s; empty for an env made without one."""
+    spec = getattr(env, "spec", None) or getattr(getattr(env, "unwrapped", env), "spec", None)
+    return dict(getattr(spec, "kwargs", None) or {})
+
+
+def _same_value(a: Any, b: Any) -> bool:
+    return json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str)
+
+
 def _tuned_entry(
-    model: str, reward_weights: Mapping[str, float] | None, path: str | pathlib.Path | None
+    model: str,
+    reward_weights: Mapping[str, float] | None,
+    path: str | pathlib.Path | None,
+    env_kwargs: Mapping[str, Any] | None = None,
+    law: str | None = None,
 ) -> tuple[dict[str, Any], pathlib.Path]:
+    """The entry of `model` and `reward_weights` tuned for the environment made with
+    `env_kwargs`: of the entries whose own ``env_kwargs`` (a track's, see
+    :mod:`suspension_gym.benchmark.tracks`) the env was made with, the one that names most
+    (with `law`: most of those that tuned it)."""
     path = pathlib.Path(path) if path is not None else tuned_gains_path()
     data = load_tuned_gains(path)
     weights = dict(reward_weights) if reward_weights is not None else _core.default_reward_weights(model)
-    for entry in data["entries"]:
-        if entry.get("model") == model and same_weights(entry.get("reward_weights", {}), weights):
-            return entry, path
+    made_with = dict(env_kwargs or {})
+    fitting = [
+        entry
+        for entry in data["entries"]
+        if entry.get("model") == model
+        and same_weights(entry.get("reward_weights", {}), weights)
+        and all(k in made_with and _same_value(made_with[k], v) for k, v in entry.get("env_kwargs", {}).items())
+    ]
+    if fitting:
+        return max(fitting, key=lambda e: (law is None or law in e.get("laws", {}), len(e.get("env_kwargs", {})))), path
     tuned = "; ".join(f"{e.get('model')} car with {e.get('reward_weights')}" for e in data["entries"]) or "nothing"
     raise ValueError(
         f"invalid `gains`: no gains were tuned for the {model} car with reward weights {weights} "
@@ -514,20 +539,25 @@ def _tuned_entry(
 
 
 def tuned_gains(
-    model: str = "half", reward_weights: Mapping[str, float] | None = None, path: str | pathlib.Path | None = None
+    model: str = "half",
+    reward_weights: Mapping[str, float] | None = None,
+    path: str | pathlib.Path | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The gains tuned for `model` and `reward_weights` (default: the model's default weights),
-    with their provenance, for the report: ``{"model", "reward_weights", "preset", "gains":
-    {law: {gain: value}}, "thesis_gains": {law: {gain: value}}, "validation": {law: {...}}
-    (the validation returns of thesis and tuned gains and their 95 % intervals), "recipe"
+    """The gains tuned for `model` and `reward_weights` (default: the model's default weights)
+    in an environment made with `env_kwargs` (a track's gains where the env is the track's), with
+    their provenance, for the report: ``{"model", "reward_weights", "preset", "track",
+    "gains": {law: {gain: value}}, "thesis_gains": {law: {gain: value}}, "validation": {law:
+    {...}} (the validation returns of thesis and tuned gains and their 95 % intervals), "recipe"
     (command, seeds, conditions, optimiser, budget), "versions", "path"}``. ValueError if none
     were tuned for them."""
-    entry, path = _tuned_entry(model, reward_weights, path)
+    entry, path = _tuned_entry(model, reward_weights, path, env_kwargs)
     laws = entry["laws"]
     return {
         "model": entry["model"],
         "reward_weights": entry["reward_weights"],
         "preset": entry.get("preset"),
+        "track": entry.get("track"),
         "gains": {law: dict(v["gains"]) for law, v in laws.items()},
         "thesis_gains": {law: dict(v.get("thesis_gains", {})) for law, v in laws.items()},
         "validation": {law: dict(v.get("validation", {})) for law, v in laws.items()},
@@ -538,13 +568,16 @@ def tuned_gains(
     }
 
 
-def _tuned_for(name: str, facts: dict[str, Any], path: str | pathlib.Path | None) -> dict[str, float]:
-    entry, path = _tuned_entry(facts["model"], facts["reward_weights"], path)
+def _tuned_for(
+    name: str, facts: dict[str, Any], path: str | pathlib.Path | None, env_kwargs: Mapping[str, Any]
+) -> dict[str, float]:
+    entry, path = _tuned_entry(facts["model"], facts["reward_weights"], path, env_kwargs, name)
     if name not in entry["laws"]:
+        where = f"--track {entry['track']}" if entry.get("track") else f"--model {facts['model']}"
         raise ValueError(
             f"invalid `gains`: {path} has no tuned gains of {name!r} for the {facts['model']} car with "
-            f"reward weights {facts['reward_weights']} (tuned: {', '.join(entry['laws'])}); "
-            f"run `python -m suspension_gym.tune --model {facts['model']} --laws {name}`"
+            f"reward weights {facts['reward_weights']}{' on the ' + entry['track'] + ' track' if entry.get('track') else ''} "
+            f"(tuned: {', '.join(entry['laws'])}); run `python -m suspension_gym.tune {where} --laws {name}`"
         )
     recorded = entry.get("vehicle_params", {})
     differ = [k for k, v in recorded.items() if not math.isclose(float(facts["params"].get(k, math.nan)), float(v))]
@@ -582,7 +615,7 @@ class Policy:
         self.observation_names = tuple(facts["observation_names"])
         self.normalize_actions = bool(facts["normalize_actions"])
         self.observation_mode: str = facts["observation_mode"]
-        base = _tuned_for(name, facts, gains_file) if gains == "tuned" else {}
+        base = _tuned_for(name, facts, gains_file, spec_kwargs(env)) if gains == "tuned" else {}
         self.params = {**base, **params}
         damper_gains = {f"{k}{corner}" for k in ("c_sky", "c_gnd", "c_on") for corner, _ in _corners(self.model)}
         rust_gains = {k: v for k, v in self.params.items() if k in damper_gains}
