@@ -17,7 +17,7 @@ import numpy as np
 from .. import ENV_IDS, data, extras
 from ..policies import baselines
 from ..policies.agents import SHIPPED_AGENTS, AgentPolicy, find_shipped_agents, load_agent
-from . import robustness
+from . import robustness, tracks
 from .bounds import compute_bounds, shipped_bounds_dirs
 from .evaluation import run_suite
 from .preview_mpc import PreviewMpcReference
@@ -81,6 +81,13 @@ def build_parser() -> argparse.ArgumentParser:
     full, quick = Suite(), QUICK_SUITE
     parser = argparse.ArgumentParser(prog="suspension-gym-benchmark", description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument("--out", default="results", help="directory for the report files")
+    parser.add_argument(
+        "--track",
+        choices=tracks.NAMES,
+        default=None,
+        help="a benchmark track: its model, environment, suites, fair baselines and shipped agents "
+        "(default: the ideal half car, or the --model's default environment)",
+    )
     parser.add_argument("--quick", action="store_true", help="reduced suite (class C 60 km/h, bump 60 km/h, 2 s)")
     parser.add_argument(
         "--held-out",
@@ -100,13 +107,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--gains",
         choices=("thesis", "tuned", "both"),
-        default="both",
+        default=None,
         help="the classical laws at the thesis' gains, at the gains tuned for the reward "
         f"(python -m suspension_gym.tune; named law{TUNED_SUFFIX}), or both; passive (the "
-        "reference of every comparison) is always in",
+        "reference of every comparison) is always in (default: both, or a --track's baselines)",
     )
     parser.add_argument("--policies", help="comma-separated baseline laws (default: all)")
-    parser.add_argument("--model", choices=tuple(ENV_IDS), default="half", help="vehicle model")
+    parser.add_argument("--model", choices=tuple(ENV_IDS), default=None, help="vehicle model (default: half, or the track's)")
 
     def default(field: str) -> str:
         values = [getattr(full, field), getattr(quick, field)]
@@ -170,10 +177,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _check_fits(agent: AgentPolicy, suite: Suite) -> None:
+def _check_fits(agent: AgentPolicy, suite: Suite, track: tracks.Track | None = None) -> None:
     """ValueError unless `agent` acts in the suite's environment, its keywords (a preview adds
-    observations) included."""
+    observations) included, and observes what the track allows."""
     kwargs = agent.env_kwargs_for(suite.env_id)
+    mode = kwargs.get("observation_mode", "sensors")
+    if track is not None and track.observation_modes is not None and mode not in track.observation_modes:
+        raise ValueError(
+            f"the {track.name} track observes {' or '.join(track.observation_modes)} only; agent {agent.name!r} observes {mode!r}"
+        )
     if suite.env_kwargs:
         env: Any = gym.make(suite.env_id, disable_env_checker=True, **{**suite.env_kwargs, **kwargs})
         size = env.observation_space.shape[0]
@@ -191,8 +203,21 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.quick and args.held_out:
         parser.error("argument --held-out: not allowed with --quick")
-    suite = dataclasses.replace(QUICK_SUITE) if args.quick else dataclasses.replace(HELD_OUT_SUITE) if args.held_out else Suite()
-    suite.env_id = ENV_IDS[args.model]
+    track = tracks.get(args.track) if args.track is not None else None
+    if track is not None:
+        if args.model is not None and ENV_IDS[args.model] != track.env_id:
+            parser.error(f"argument --model: the {track.name} track is of the {track.env_id} environment")
+        if args.preview_distance or args.preview_noise is not None:
+            parser.error("argument --preview-distance: a track sets the environment; leave it out with --track")
+        base = track.held_out if args.held_out else track.suite
+        if args.quick:
+            base = dataclasses.replace(QUICK_SUITE, env_id=base.env_id, env_kwargs=dict(base.env_kwargs), track=base.track)
+        suite = dataclasses.replace(base)
+    else:
+        suite = (
+            dataclasses.replace(QUICK_SUITE) if args.quick else dataclasses.replace(HELD_OUT_SUITE) if args.held_out else Suite()
+        )
+        suite.env_id = ENV_IDS[args.model or "half"]
     if args.classes is not None:
         if not args.classes:
             parser.error("argument --classes: give at least one road class")
@@ -213,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         suite.env_kwargs = {"preview_distance": args.preview_distance}
         if args.preview_noise:
             suite.env_kwargs["preview_noise"] = args.preview_noise
-    elif args.preview_noise is not None:
+    elif args.preview_noise is not None and track is None:
         parser.error("argument --preview-noise: applies to a preview: give --preview-distance > 0 too")
     # Every condition must make an environment: the environment's own checks (speeds, seeds,
     # durations) become usage errors before anything runs.
@@ -223,34 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as error:
             parser.error(f"condition {condition.name!r}: {error}")
 
-    names = (
-        baselines.names_for(suite.env_kwargs)
-        if not args.policies
-        else tuple(p.strip() for p in args.policies.split(",") if p.strip())
-    )
-    for name in names:
-        if name not in baselines.NAMES:
-            parser.error(f"argument --policies: unknown policy {name!r}; known: {', '.join(baselines.NAMES)}")
-    if "passive" not in names:
-        names = ("passive",) + tuple(names)
-    policies: dict[str, Any] = {}
-    if args.gains in ("thesis", "both"):
-        policies.update({name: name for name in names})
-    if args.gains in ("tuned", "both"):
-        model = baselines.env_facts(gym.make(suite.env_id, disable_env_checker=True).unwrapped)["model"]
-        try:
-            tuned = baselines.tuned_gains(model)["gains"]
-        except ValueError as error:
-            if args.gains == "tuned":
-                parser.error(f"argument --gains: {error}")
-            print(f"benchmark: the laws at their thesis gains only: {error}", file=sys.stderr)
-        else:
-            policies.update({name + TUNED_SUFFIX: name + TUNED_SUFFIX for name in names if name in tuned})
-    if "passive" not in policies:
-        policies = {"passive": "passive", **policies}
-    if suite.env_kwargs.get("preview_distance") and not args.no_preview_mpc and not args.policies:
-        reference = PreviewMpcReference()
-        policies[reference.name] = reference
+    policies = _policies(parser, args, suite, track)
 
     if args.no_agent:
         print("benchmark: no trained agents (--no-agent)", file=sys.stderr)
@@ -258,13 +256,15 @@ def main(argv: list[str] | None = None) -> int:
         for path in args.agent:
             try:
                 agent = load_agent(path)
-                _check_fits(agent, suite)
+                _check_fits(agent, suite, track)
             except (ValueError, ImportError) as error:
                 parser.error(f"argument --agent: cannot benchmark {path} on the {suite.model_name}: {error}")
             _add_agent(policies, agent, path)
     else:
-        shipped_agents = find_shipped_agents()
-        if not shipped_agents:
+        shipped_agents = find_shipped_agents() if track is None else list(track.agents)
+        if not shipped_agents and track is not None:
+            print(f"benchmark: no shipped agent of the {track.name} track; classical baselines only", file=sys.stderr)
+        elif not shipped_agents:
             print(
                 f"benchmark: no trained agent found (looked for {', '.join(map(str, SHIPPED_AGENTS))} in "
                 f"{data.agents_dir()}); classical laws only",
@@ -273,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         for shipped in shipped_agents:
             try:
                 agent = load_agent(shipped)
-                _check_fits(agent, suite)
+                _check_fits(agent, suite, track)
             except (ValueError, ImportError) as error:
                 print(f"benchmark: not including the shipped agent {shipped}: {error}", file=sys.stderr)
             else:
@@ -285,12 +285,16 @@ def main(argv: list[str] | None = None) -> int:
     out = pathlib.Path(args.out)
     evaluations = args.evaluations_cache if args.evaluations_cache is not None else out / "evaluations"
     results = run_suite(policies, suite, progress=lambda m: print(m, file=sys.stderr), cache=evaluations)
-    if not args.no_bound:
+    if not args.no_bound and track is not None and track.no_bound:
+        print(f"benchmark: no clairvoyant bound on the {track.name} track: {track.no_bound}", file=sys.stderr)
+    elif not args.no_bound:
         cache = args.bounds_cache if args.bounds_cache is not None else out / "bounds"
         print(f"benchmark: clairvoyant bounds (cached in {cache}, looked up in the recorded ones first)", file=sys.stderr)
         compute_bounds(results, cache, shipped_bounds_dirs(), progress=lambda m: print(m, file=sys.stderr))
     robustness_result = None
-    if not args.no_robustness:
+    if not args.no_robustness and track is not None and not track.robustness:
+        print(f"benchmark: no robustness section on the {track.name} track (its variants are of the ideal car)", file=sys.stderr)
+    elif not args.no_robustness:
         chosen = robustness.policies_of(policies, TUNED_SUFFIX)
         print(
             f"benchmark: robustness, {len(chosen)} policies x {len(robustness.VARIANTS)} variants x "
@@ -311,6 +315,50 @@ def main(argv: list[str] | None = None) -> int:
     for path in files:
         print(f"  {path}")
     return 0
+
+
+def _policies(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, suite: Suite, track: tracks.Track | None
+) -> dict[str, Any]:
+    """The classical policies of the run: a track's baselines, or the laws of --policies at
+    --gains (default: every law at both gains), passive always first."""
+    if track is not None and not args.policies and args.gains is None:
+        fair = track.policies()
+        if args.no_preview_mpc:
+            fair.pop("preview_mpc", None)
+        return fair
+    names = (
+        baselines.names_for(suite.env_kwargs)
+        if not args.policies
+        else tuple(p.strip() for p in args.policies.split(",") if p.strip())
+    )
+    for name in names:
+        if name not in baselines.NAMES:
+            parser.error(f"argument --policies: unknown policy {name!r}; known: {', '.join(baselines.NAMES)}")
+    if "passive" not in names:
+        names = ("passive",) + tuple(names)
+    gains = args.gains or "both"
+    policies: dict[str, Any] = {}
+    if gains in ("thesis", "both"):
+        policies.update({name: name for name in names})
+    if gains in ("tuned", "both"):
+        env: Any = gym.make(suite.env_id, disable_env_checker=True, **suite.env_kwargs)
+        model = baselines.env_facts(env.unwrapped)["model"]
+        env.close()
+        try:
+            tuned = baselines.tuned_gains(model, env_kwargs=suite.env_kwargs)["gains"]
+        except ValueError as error:
+            if gains == "tuned":
+                parser.error(f"argument --gains: {error}")
+            print(f"benchmark: the laws at their thesis gains only: {error}", file=sys.stderr)
+        else:
+            policies.update({name + TUNED_SUFFIX: name + TUNED_SUFFIX for name in names if name in tuned})
+    if "passive" not in policies:
+        policies = {"passive": "passive", **policies}
+    if suite.env_kwargs.get("preview_distance") and not args.no_preview_mpc and not args.policies:
+        reference = PreviewMpcReference()
+        policies[reference.name] = reference
+    return policies
 
 
 def _outputs_installed(plots: bool) -> tuple[bool, bool]:

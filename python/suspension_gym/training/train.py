@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from .. import ENV_IDS, HALF_CAR_ID
+from ..benchmark import tracks
 from ..benchmark.cli import HelpFormatter, positive_int
 from ..benchmark.suite import SEED_BASE
 from ..policies import baselines, mlp, residual
@@ -218,7 +219,15 @@ def _non_negative_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="suspension-gym-train", description=__doc__, formatter_class=HelpFormatter)
-    parser.add_argument("--env-id", default=HALF_CAR_ID, choices=tuple(ENV_IDS.values()), help="environment")
+    parser.add_argument(
+        "--env-id", default=None, choices=tuple(ENV_IDS.values()), help=f"environment (default: {HALF_CAR_ID}, or the track's)"
+    )
+    parser.add_argument(
+        "--track",
+        choices=tracks.NAMES,
+        default=None,
+        help="train for a benchmark track: its environment and keywords under the training roads (--env-kwarg overrides them)",
+    )
     parser.add_argument(
         "--env-kwarg",
         action="append",
@@ -319,8 +328,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.resume is not None:
         args, resumed = _resumed_arguments(parser, args)
         argv = resumed["argv"]
+    track = tracks.get(args.track) if args.track is not None else None
+    if track is not None and args.env_id is not None and args.env_id != track.env_id:
+        parser.error(f"argument --env-id: the {track.name} track is of {track.env_id}")
+    args.env_id = track.env_id if track is not None else args.env_id or HALF_CAR_ID
     try:
-        env_kwargs = {**DEFAULT_ENV_KWARGS, **_parse_kwargs(args.env_kwarg)}
+        env_kwargs = {**DEFAULT_ENV_KWARGS, **(track.env_kwargs if track else {}), **_parse_kwargs(args.env_kwarg)}
     except ValueError as error:
         parser.error(str(error))
     if env_kwargs.get("normalize_actions") is not True:
@@ -335,6 +348,11 @@ def main(argv: list[str] | None = None) -> int:
             if key in env_kwargs and env_kwargs[key] != value:
                 parser.error(f"argument --env-kwarg: --residual-law {args.residual_law} needs {key}={value!r}")
             env_kwargs[key] = value
+    mode = env_kwargs.get("observation_mode", "sensors")
+    if track is not None and track.observation_modes is not None and mode not in track.observation_modes:
+        parser.error(
+            f"argument --track: the {track.name} track observes {' or '.join(track.observation_modes)} only, not {mode!r}"
+        )
     if args.keep_best and not args.eval_every:
         parser.error("argument --keep-best: needs evaluations (--eval-every > 0)")
     if not 0 <= args.seed <= EVAL_SEED - args.n_envs:
@@ -549,6 +567,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": [sys.executable, "-m", "suspension_gym.train", *(argv if argv is not None else sys.argv[1:])],
         "algo": args.algo,
         "env_id": args.env_id,
+        "track": args.track,
         "env_kwargs": env_kwargs,
         "n_envs": args.n_envs,
         "seed": args.seed,
@@ -670,6 +689,7 @@ def _train_cmaes(
         "command": [sys.executable, "-m", "suspension_gym.train", *(argv if argv is not None else sys.argv[1:])],
         "algo": args.algo,
         "env_id": args.env_id,
+        "track": args.track,
         "env_kwargs": env_kwargs,
         "n_envs": result.population * args.episodes_per_candidate,
         "seed": args.seed,

@@ -1,0 +1,123 @@
+"""The benchmark's tracks as a user reaches them: ``suspension_gym.tracks``, ``--track`` in the
+benchmark, tune and train CLIs (run from a directory other than the checkout), the realistic
+track's own tuned gains, and what each track refuses."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from suspension_gym import FULL_CAR_ID, HALF_CAR_ID, baselines, benchmark, tracks, tune
+from suspension_gym.benchmark.evaluation import law_and_gains
+
+
+def test_the_tracks_and_their_errors():
+    assert tracks.NAMES == ("ideal", "realistic", "preview", "full")
+    with pytest.raises(ValueError, match="invalid track 'wet': must be one of ideal, realistic, preview, full"):
+        tracks.get("wet")
+    # The ideal and full tracks are the default suites, recorded as they are.
+    assert tracks.get("ideal").suite == benchmark.Suite()
+    assert tracks.get("ideal").held_out == benchmark.HELD_OUT_SUITE
+    assert tracks.get("full").suite == benchmark.Suite(env_id=FULL_CAR_ID)
+    assert [p.name for p in tracks.get("ideal").agents] == [p.name for p in benchmark.SHIPPED_AGENTS]
+
+
+@pytest.mark.parametrize("name", tracks.NAMES)
+def test_every_track_makes_its_environments_and_names_what_evaluate_takes(name):
+    track = tracks.get(name)
+    for suite in (track.suite, track.held_out):
+        assert suite.env_id == track.env_id and suite.env_kwargs == track.env_kwargs
+        condition = suite.conditions()[0]
+        gym.make(track.env_id, **condition.env_kwargs).close()
+    suite_seeds = {s for c in track.suite.conditions() for s in c.seeds}
+    assert not suite_seeds & {s for c in track.held_out.conditions() for s in c.seeds}
+    assert track.baselines[0] == "passive"
+    for policy in track.baselines:
+        if policy != "preview_mpc":
+            law_and_gains(policy)
+    assert set(track.policies()) == set(track.baselines)
+    assert set(track.tuned_laws) <= set(baselines.NAMES)
+
+
+def test_the_realistic_track_has_gains_of_its_own_found_from_its_environment():
+    track = tracks.get("realistic")
+    realistic: object = gym.make(HALF_CAR_ID, **track.env_kwargs)
+    ideal: object = gym.make(HALF_CAR_ID)
+    for law in track.tuned_laws:
+        pi = baselines.make(law, realistic, gains="tuned")
+        assert pi.params != baselines.make(law, ideal, gains="tuned").params, law
+    entry = baselines.tuned_gains("half", env_kwargs=track.env_kwargs)
+    assert entry["track"] == "realistic" and set(entry["gains"]) == set(track.tuned_laws)
+    # One keyword short of the track: the model's own entry.
+    partial = {k: v for k, v in track.env_kwargs.items() if k != "param_ranges"}
+    assert baselines.tuned_gains("half", env_kwargs=partial)["track"] is None
+    # Its policies observe the sensors only.
+    assert all(baselines.REGISTRY[law]["needs"] == "sensors" for law in track.tuned_laws)
+
+
+def run(*args: str, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, capture_output=True, text=True, timeout=900)
+
+
+def test_the_benchmark_runs_a_track_and_says_what_it_leaves_out(tmp_path):
+    out = tmp_path / "realistic"
+    result = run(
+        "suspension_gym.benchmark", "--track", "realistic", "--quick", "--no-plots", "--out", str(out), cwd=tmp_path
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "no clairvoyant bound on the realistic track" in result.stderr
+    assert "no robustness section on the realistic track" in result.stderr
+    assert "no shipped agent of the realistic track" in result.stderr
+    suite = json.loads((out / "suite.json").read_text())
+    assert suite["track"] == "realistic" and suite["env_kwargs"]["damper_model"] == "mr"
+    summary = (out / "summary.csv").read_text()
+    assert "clipped_lqg:tuned" in summary and "clipped_lqr" not in summary and "skyhook_on_off," not in summary
+    # The track sets the environment: what would change it is refused.
+    for extra in (["--model", "full"], ["--preview-distance", "5"]):
+        refused = run("suspension_gym.benchmark", "--track", "realistic", "--quick", *extra, cwd=tmp_path)
+        assert refused.returncode == 2 and "track" in refused.stderr, refused.stderr
+
+
+def test_a_full_state_agent_is_refused_on_the_realistic_track(tmp_path, capsys):
+    agent = next(p for p in tracks.get("ideal").agents if p.name == "cmaes_full_half_car")
+    with pytest.raises(SystemExit):
+        benchmark.main(["--track", "realistic", "--quick", "--agent", str(agent), "--out", str(tmp_path)])
+    assert "the realistic track observes sensors only" in capsys.readouterr().err
+
+
+def test_tune_writes_a_tracks_entry_that_its_environment_finds(tmp_path):
+    out = tmp_path / "gains.json"
+    tiny = ["--budget", "1", "--search-seeds", "1", "--validation-seeds", "1", "--episode-duration", "1"]
+    assert tune.main(["--track", "realistic", "--laws", "skyhook_on_off", "--out", str(out), *tiny]) == 0
+    entry = json.loads(out.read_text())["entries"][0]
+    track = tracks.get("realistic")
+    assert entry["track"] == "realistic" and entry["model"] == "half"
+    assert json.dumps(entry["env_kwargs"], sort_keys=True) == json.dumps(track.env_kwargs, sort_keys=True)
+    env = gym.make(HALF_CAR_ID, **track.env_kwargs)
+    pi = baselines.make("skyhook_on_off", env, gains="tuned", gains_file=out)
+    assert pi.params == entry["laws"]["skyhook_on_off"]["gains"]
+    with pytest.raises(ValueError, match="tune --track realistic --laws clipped_lqg"):
+        baselines.make("clipped_lqg", env, gains="tuned", gains_file=out)
+    with pytest.raises(SystemExit):
+        tune.main(["--track", "realistic", "--model", "quarter", "--out", str(out)])
+
+
+def test_train_takes_a_track(tmp_path, capsys):
+    from suspension_gym import train
+
+    out = tmp_path / "agent"
+    args = ["--algo", "cmaes", "--net", "4", "--population", "2", "--episodes-per-candidate", "1"]
+    args += ["--timesteps", "200", "--eval-every", "0", "--eval-episodes", "1", "--env-kwarg", "episode_duration=0.1"]
+    assert train.main(["--track", "realistic", *args, "--out", str(out)]) == 0
+    record = json.loads((out / "training_record.json").read_text())
+    assert record["track"] == "realistic" and record["env_kwargs"]["damper_model"] == "mr"
+    agent = benchmark.load_agent(out)
+    assert np.isfinite(benchmark.evaluate(agent, HALF_CAR_ID, tracks.get("realistic").env_kwargs, [0])["return"]).all()
+    with pytest.raises(SystemExit):
+        train.main(["--track", "realistic", "--env-kwarg", 'observation_mode="full"', *args, "--out", str(tmp_path / "x")])
+    assert "observes sensors only" in capsys.readouterr().err
