@@ -85,8 +85,8 @@ py-test-rllib: install-rllib ## pytest in .venv-rllib: the tests marked rllib or
 	$(RLLIB_VENV)/bin/python -c "import gymnasium, ray; print('rllib venv: gymnasium', gymnasium.__version__, 'ray', ray.__version__)"
 	$(RLLIB_VENV)/bin/python -m pytest -q -m "rllib or gymnasium_compat"
 
-readme-table: install-dev ## write the README's results table from the recorded baselines/results/summary.csv
-	$(BIN)/python -c "from suspension_gym.benchmark.report import write_readme_table as w; w('README.md', 'baselines/results/summary.csv')"
+readme-table: install-dev ## write the tracks' leaderboards (README table, baselines/results/leaderboards.md) from the recorded reports
+	$(BIN)/python -m suspension_gym.benchmark.leaderboard
 
 LOCK = $(UV) pip compile --quiet --upgrade pyproject.toml --python-version 3.11
 lock: $(UV) ## refresh requirements/{dev,benchmark,rllib}.txt from pyproject.toml (newest releases)

@@ -30,14 +30,23 @@ def test_the_readme_is_short_and_the_docs_have_their_python_blocks():
     assert sum(name.startswith("README") for name, _ in BLOCKS) >= 1 and len(BLOCKS) >= 7
 
 
-def test_the_readme_results_table_is_generated_from_the_recorded_summary():
-    from suspension_gym.benchmark import report
+def test_the_readme_results_table_and_the_leaderboards_are_generated_from_the_recorded_reports():
+    from suspension_gym.benchmark import leaderboard, tracks
 
-    start, end = report.README_TABLE_MARKS
+    start, end = leaderboard.README_TABLE_MARKS
     table = README.split(start)[1].split(end)[0].strip()
-    expected = report.readme_table(ROOT / "baselines" / "results" / "summary.csv")
+    expected = leaderboard.readme_table(ROOT)
     assert table == expected, f"regenerate it: make readme-table\n{expected}"
-    assert table.count("\n") >= 20 and "`agent:cmaes_residual_lqr_half_car`" in table
+    page = (ROOT / leaderboard.LEADERBOARDS_FILE).read_text()
+    assert page == leaderboard.leaderboards(ROOT), "regenerate it: make readme-table"
+    # Every track is recorded, and each one's rows are its top five, passive and its bound.
+    for name in tracks.NAMES:
+        board = leaderboard.ranked(tracks.get(name), ROOT)
+        assert board is not None, f"the {name} track has no recorded report"
+        mine = [line for line in table.splitlines() if line.startswith(f"| {name} |")]
+        assert len(mine) == leaderboard.README_TOP + 2
+        assert f"`{board['rows'][0]['policy']}`" in mine[0]
+        assert (board["bound"] is None) == (tracks.get(name).no_bound is not None)
 
 
 @pytest.mark.parametrize("index", range(len(BLOCKS)), ids=[name for name, _ in BLOCKS])

@@ -66,9 +66,7 @@ def run(*args: str, cwd) -> subprocess.CompletedProcess:
 
 def test_the_benchmark_runs_a_track_and_says_what_it_leaves_out(tmp_path):
     out = tmp_path / "realistic"
-    result = run(
-        "suspension_gym.benchmark", "--track", "realistic", "--quick", "--no-plots", "--out", str(out), cwd=tmp_path
-    )
+    result = run("suspension_gym.benchmark", "--track", "realistic", "--quick", "--no-plots", "--out", str(out), cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "no clairvoyant bound on the realistic track" in result.stderr
     assert "no robustness section on the realistic track" in result.stderr
@@ -81,6 +79,17 @@ def test_the_benchmark_runs_a_track_and_says_what_it_leaves_out(tmp_path):
     for extra in (["--model", "full"], ["--preview-distance", "5"]):
         refused = run("suspension_gym.benchmark", "--track", "realistic", "--quick", *extra, cwd=tmp_path)
         assert refused.returncode == 2 and "track" in refused.stderr, refused.stderr
+
+
+def test_the_preview_track_runs_its_preview_laws_and_the_mpc(tmp_path):
+    out = tmp_path / "preview"
+    assert benchmark.main(["--track", "preview", "--quick", "--no-bound", "--no-plots", "--no-agent", "--out", str(out)]) == 0
+    summary = (out / "summary.csv").read_text()
+    assert "clipped_preview_lqr:tuned" in summary and "preview_mpc" in summary
+    board = (out / "leaderboard.md").read_text()
+    # The reference plans over the preview from the exact state: first; the best law is the one
+    # every row is compared with.
+    assert "| 1 | `preview_mpc` |" in board and "| 2 |" in board and "(the best law)" in board.split("| 2 |")[1].split("\n")[0]
 
 
 def test_a_full_state_agent_is_refused_on_the_realistic_track(tmp_path, capsys):
@@ -121,3 +130,27 @@ def test_train_takes_a_track(tmp_path, capsys):
     with pytest.raises(SystemExit):
         train.main(["--track", "realistic", "--env-kwarg", 'observation_mode="full"', *args, "--out", str(tmp_path / "x")])
     assert "observes sensors only" in capsys.readouterr().err
+
+
+def test_the_leaderboard_ranks_and_pairs_by_episode(tmp_path):
+    from suspension_gym.benchmark import leaderboard
+
+    summary = "policy,mean_reward,ci_low,ci_high,episodes\n"
+    summary += "passive,-12,-13,-11,4\nskyhook_on_off,-11,-12,-10,4\nskyhook_on_off:tuned,-9,-10,-8,4\nagent:x,-8.5,-9,-8,4\n"
+    (tmp_path / "summary.csv").write_text(summary)
+    returns = {"passive": [-12, -12, -12, -12], "skyhook_on_off:tuned": [-10, -8, -9, -9], "agent:x": [-9, -8, -8, -9]}
+    returns["skyhook_on_off"] = [-11] * 4
+    lines = ["policy,condition,seed,return"]
+    for policy, values in returns.items():
+        lines += [f"{policy},{'A' if k < 2 else 'B'},{k},{v}" for k, v in enumerate(values)]
+    (tmp_path / "episodes.csv").write_text("\n".join(lines) + "\n")
+    board = leaderboard.rank(tmp_path)
+    # The thesis-gain law is left out; the best law is the best tuned one; pairs are per episode.
+    assert [r["policy"] for r in board["rows"]] == ["agent:x", "skyhook_on_off:tuned", "passive"]
+    assert board["best"] == "skyhook_on_off:tuned" and board["bound"] is None
+    agent = board["rows"][0]
+    assert agent["vs_best"] == pytest.approx(0.5)
+    low, high = agent["vs_best_ci"]
+    assert -1.0 <= low <= 0.5 <= high <= 1.0
+    text = "\n".join(leaderboard.table(board))
+    assert "| 2 | `skyhook_on_off:tuned` | -9.0 [-10.0, -8.0] | (the best law) | n/a |" in text

@@ -17,7 +17,7 @@ import numpy as np
 from .. import ENV_IDS, data, extras
 from ..policies import baselines
 from ..policies.agents import SHIPPED_AGENTS, AgentPolicy, find_shipped_agents, load_agent
-from . import robustness, tracks
+from . import leaderboard, robustness, tracks
 from .bounds import compute_bounds, shipped_bounds_dirs
 from .evaluation import run_suite
 from .preview_mpc import PreviewMpcReference
@@ -311,6 +311,11 @@ def main(argv: list[str] | None = None) -> int:
         print()
         print(robustness.format_table(robustness_result, markdown=False))
     files = write_outputs(results, rows, out, plots=plots, clip=clip, policies=policies, robustness_result=robustness_result)
+    board = leaderboard.rank(out)
+    ranking = "\n".join(leaderboard.table(board))
+    print(f"\nThe ranking, with each policy's paired difference from the best law:\n{ranking}")
+    files.append(out / "leaderboard.md")
+    files[-1].write_text(f"# Leaderboard: {suite.describe()}\n\n{ranking}\n")
     print(f"\n{time.time() - start:.0f} s; wrote:")
     for path in files:
         print(f"  {path}")

@@ -36,7 +36,8 @@ class Track:
     env_id: str
     env_kwargs: dict[str, Any]
     baselines: tuple[str, ...]
-    #: Where its recorded report is, relative to the source checkout.
+    #: Where its recorded report is, relative to the source checkout (its held-out suite's in
+    #: :attr:`recorded_held_out`).
     recorded: str
     agent_names: tuple[str, ...] = ()
     #: The observation modes a policy may use on it (None: any).
@@ -50,6 +51,11 @@ class Track:
     #: full tracks are the models' default environments; on the preview track only the preview
     #: laws see the preview, tuned with it in the half car's entry).
     own_gains: bool = False
+
+    @property
+    def recorded_held_out(self) -> str:
+        """Where its recorded held-out report is, relative to the source checkout."""
+        return "baselines/results/held_out" if self.name == "ideal" else f"{self.recorded}/held_out"
 
     @property
     def tuned_laws(self) -> tuple[str, ...]:
@@ -130,6 +136,7 @@ _TRACKS = (
         _REALISTIC_KWARGS,
         ("passive", *(n + TUNED_SUFFIX for n in _sensor_laws())),
         "baselines/results/realistic",
+        tuple(f"cmaes_residual_lqg_realistic_seed{k}" for k in (1, 2, 3)),
         observation_modes=("sensors",),
         own_gains=True,
         no_bound="the clairvoyant bound differentiates the linear and asymmetric dampers, not the MR damper's hysteresis",
@@ -149,6 +156,7 @@ _TRACKS = (
         {},
         _laws({}, thesis=True),
         "baselines/results/full_car",
+        tuple(f"cmaes_residual_lqg_full_car_seed{k}" for k in (1, 2, 3)),
         robustness=True,
     ),
 )
