@@ -51,6 +51,29 @@ def test_the_adjoint_gradient_matches_central_differences_on_smooth_episodes(mod
         assert abs(fd - gradient.flat[i]) < 1e-6 * np.abs(gradient).max(), i
 
 
+def test_a_vehicle_drawn_per_episode_is_the_episodes_own():
+    """With ``param_ranges`` the clairvoyant episode drives the car the env draws for the seed:
+    its return is the env's for the same actions, seed by seed (each a different car), and its
+    gradient the central differences'."""
+    laden = {**SMOOTH, "param_ranges": {"payload": (0.0, 150.0), "payload_position": (0.0, 1.2)}}
+    returns = []
+    for seed in (3, 4):
+        episode = _core.ClairvoyantEpisode("half", seed, **laden)
+        x = _inside(episode)
+        env = gym.make(HALF_CAR_ID, **laden)
+        env.reset(seed=seed)
+        total = sum(env.step(a.astype(np.float32))[1] for a in x)
+        assert abs(total - episode.episode_return(x)) <= 1e-9 * abs(total)
+        returns.append(total)
+        value, gradient = episode.return_and_gradient(x)
+        d = np.random.default_rng(seed).normal(size=x.shape)
+        h = 1e-2
+        fd = (episode.episode_return(x + h * d) - episode.episode_return(x - h * d)) / (2 * h)
+        assert abs(fd - float(np.sum(gradient * d))) < 1e-6 * abs(fd)
+    unladen = _core.ClairvoyantEpisode("half", 3, **SMOOTH)
+    assert unladen.episode_return(_inside(unladen)) != returns[0]
+
+
 def test_normalized_actions_have_the_chain_rule_of_their_map():
     episode = _core.ClairvoyantEpisode("half", 3, normalize_actions=True, **SMOOTH)
     low, high = episode.bounds()

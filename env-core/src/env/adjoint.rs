@@ -304,18 +304,17 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                 ),
             ));
         }
-        if !config.param_ranges.is_empty() {
-            return Err(Error::invalid(
-                "param_ranges",
-                "the clairvoyant episode differentiates the configuration's vehicle: it does not draw one per episode",
-            ));
-        }
         let mut engine = Engine::<W, S>::new(config, 1, 1, 0)?;
         let mut buffers = EngineBuffers::new(&engine.shared.config, 1);
         engine.reset(Seeds::Base(seed), None, &mut buffers.obs)?;
         let shared = &engine.shared;
-        let body = BodyMotions::of(&shared.car)?;
         let chunk = &mut engine.chunks[0];
+        // The episode's vehicle: with `param_ranges` the one drawn for its seed (as the
+        // environment drives it), else the configuration's.
+        let car = shared
+            .drawn_vehicle(&chunk.slots[0].parameter_draws)
+            .unwrap_or_else(|| shared.car.clone());
+        let body = BodyMotions::of(&car)?;
         let speed = chunk.slots[0].speed;
         let initial = Start {
             state: std::array::from_fn(|k| chunk.state[k].lane(0)),
@@ -339,7 +338,7 @@ impl<const W: usize, const S: usize> Episode<W, S> {
         let config = &shared.config;
         let travel = config.options.travel_limit;
         Ok(Self {
-            car: shared.car.clone(),
+            car,
             body,
             damper: shared.damper,
             metrics: shared.metrics,
