@@ -44,9 +44,10 @@ def test_the_readme_results_table_and_the_leaderboards_are_generated_from_the_re
         board = leaderboard.ranked(tracks.get(name), ROOT)
         assert board is not None, f"the {name} track has no recorded report"
         mine = [line for line in table.splitlines() if line.startswith(f"| {name} |")]
-        assert len(mine) == leaderboard.README_TOP + 2
+        passive_in_top = any(r["policy"] == "passive" for r in board["rows"][: leaderboard.README_TOP])
+        assert len(mine) == leaderboard.README_TOP + (1 if passive_in_top else 2)
         assert f"`{board['rows'][0]['policy']}`" in mine[0]
-        assert (board["bound"] is None) == (tracks.get(name).no_bound is not None)
+        assert (board["bound"] is None) == (tracks.get(name).no_bound_reason is not None)
 
 
 @pytest.mark.parametrize("index", range(len(BLOCKS)), ids=[name for name, _ in BLOCKS])

@@ -270,7 +270,8 @@ class Policy:
     ) -> Policy:
         """The law ``controller`` for the environment of ``facts`` (``baselines.env_facts``: its
         ``model``, ``params``, ``observation_names``, ``normalize_actions``, ``control_dt``,
-        ``physics_dt`` and damper: ``damper_model``, ``compression_ratio``, ``mr_force_scale``);
+        ``physics_dt``, ``observation_delay`` (the LQG predicts over it) and damper:
+        ``damper_model``, ``compression_ratio``, ``mr_force_scale``);
         ``lqr_gain`` (n_dampers x state length,
         row-major) for the clipped LQR and LQG, ``filter_gain`` (state length x 5 n_dampers,
         row-major) for the LQG, whose filter predicts over ``control_dt`` with RK4 steps of
@@ -289,9 +290,11 @@ class Policy:
         """Whether the policy keeps a state between calls (the clipped LQG's estimates)."""
     def estimates(self) -> _F64 | None:
         """The LQG's estimates ``(rows, state length)``: each row's deviation from the static
-        equilibrium on the road; None for a policy without state."""
+        equilibrium on the road, at the time of the row's last measurement (``observation_delay``
+        steps back); None for a policy without state."""
     def set_estimates(self, estimates: list[list[float]]) -> None:
-        """Continue from ``estimates`` (``(rows, state length)``)."""
+        """Continue from ``estimates`` (``(rows, state length)``); with a delay or the MR damper
+        each row keeps its own record of the damping since (a new row: the damping it sees)."""
     def reset(self) -> None:
         """Forget every row's state: the next call starts every episode afresh."""
 

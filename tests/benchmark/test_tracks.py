@@ -114,6 +114,14 @@ def test_tune_writes_a_tracks_entry_that_its_environment_finds(tmp_path):
         baselines.make("clipped_lqg", env, gains="tuned", gains_file=out)
     with pytest.raises(SystemExit):
         tune.main(["--track", "realistic", "--model", "quarter", "--out", str(out)])
+    # Gains tuned under the track's former keywords do not survive a run under its present ones.
+    stale = json.loads(out.read_text())
+    stale["entries"][0]["env_kwargs"]["observation_delay"] = 1
+    stale["entries"][0]["laws"]["passive"] = stale["entries"][0]["laws"]["skyhook_on_off"]
+    out.write_text(json.dumps(stale))
+    assert tune.main(["--track", "realistic", "--laws", "skyhook_on_off", "--out", str(out), *tiny]) == 0
+    entry = json.loads(out.read_text())["entries"][0]
+    assert entry["env_kwargs"]["observation_delay"] == 2 and list(entry["laws"]) == ["skyhook_on_off"]
 
 
 def test_train_takes_a_track(tmp_path, capsys):
@@ -154,3 +162,23 @@ def test_the_leaderboard_ranks_and_pairs_by_episode(tmp_path):
     assert -1.0 <= low <= 0.5 <= high <= 1.0
     text = "\n".join(leaderboard.table(board))
     assert "| 2 | `skyhook_on_off:tuned` | -9.0 [-10.0, -8.0] | (the best law) | n/a |" in text
+
+
+def test_a_track_keeps_its_observation_and_its_keywords(tmp_path, capsys):
+    from suspension_gym import train
+
+    # A law that needs the full state is refused on a sensors-only track, by name.
+    with pytest.raises(SystemExit):
+        benchmark.main(["--track", "realistic", "--quick", "--policies", "clipped_lqr", "--out", str(tmp_path)])
+    assert "clipped_lqr need" in capsys.readouterr().err
+    # Training may not change the track's keywords; the tuner's keywords come from the track.
+    with pytest.raises(SystemExit):
+        train.main(["--track", "realistic", "--env-kwarg", "observation_delay=0", "--out", str(tmp_path / "x")])
+    assert "the realistic track sets observation_delay" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        tune.main(["--track", "preview", "--preview-noise", "0.01", "--out", str(tmp_path / "g.json")])
+    assert "--preview-noise: the track sets the environment" in capsys.readouterr().err
+    # The tuned gains are found whatever the keywords' spelling: tuples or lists, ints or floats.
+    track = tracks.get("realistic")
+    spelled = {**track.env_kwargs, "param_ranges": {"payload": (0, 150), "payload_position": (0, 1.2)}}
+    assert baselines.tuned_gains("half", env_kwargs=spelled)["track"] == "realistic"

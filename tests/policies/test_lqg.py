@@ -273,9 +273,13 @@ def test_with_a_delay_it_predicts_over_it_and_on_the_mr_damper_it_runs():
     aware = mean_return(delayed, delayed)
     unaware = mean_return({"road_class": "C", "speed_kmh": 60.0}, delayed)
     passive = mean_return(delayed, delayed, "passive")
-    assert aware > unaware + 0.1 * abs(unaware) and aware > passive, (aware, unaware, passive)
+    assert aware > unaware + 0.1 * abs(unaware), (aware, unaware)
     mr = {**delayed, "damper_model": "mr", "mr_force_scale": 0.5}
-    assert mean_return(mr, mr) > mean_return(mr, mr, "passive")
+    on_mr, passive_on_mr = mean_return(mr, mr), mean_return(mr, mr, "passive")
+    assert on_mr > passive_on_mr + 0.02 * abs(passive_on_mr), (on_mr, passive_on_mr)
+    # The figures docs/baselines.md states.
+    stated = [round(v, 1) for v in (aware, unaware, passive, on_mr, passive_on_mr)]
+    assert stated == [-934.4, -1076.9, -936.6, -929.8, -971.4], stated
 
 
 @pytest.mark.parametrize("road_class", ["A", "D"])

@@ -105,7 +105,8 @@ pub fn law_constants(
 /// post-yield force at the voltage of [`MrDamper::voltage_for`] (clamped to its range) over the
 /// speed, kept within the hardware's [c_min, c_max] (the MR damper of the environments is
 /// scaled to about that range); `c` itself where the damper barely moves (below 1 mm/s the
-/// post-yield model does not apply).
+/// post-yield model does not apply, and the modelled force c V_rel is below 3.6 N whichever
+/// coefficient in the range is taken).
 fn mr_coefficient(mr: &MrDamper, c: f64, stroke_velocity: f64, hardware: &DamperConstants) -> f64 {
     let speed = stroke_velocity.abs();
     let achieved = if speed < 1e-3 {
@@ -474,7 +475,13 @@ impl<const W: usize, const S: usize> RowPolicy for Typed<W, S> {
                     let e = estimator.update(started[r].then_some(&estimates[r]), &past[0], &y);
                     estimates[r] = e;
                     started[r] = true;
-                    let now = past[1..].iter().fold(e, |x, c| estimator.predict(&x, c));
+                    let predicted = past[1..].iter().fold(e, |x, c| estimator.predict(&x, c));
+                    // (A prediction that is no longer finite falls back to the estimate.)
+                    let now = if predicted.iter().all(|v| v.is_finite()) {
+                        predicted
+                    } else {
+                        e
+                    };
                     let c =
                         estimator
                             .lqg
@@ -979,6 +986,82 @@ mod tests {
         );
     }
 
+    /// From an episode's start, with the damping varying every period and a filter gain that
+    /// corrects: each action is the clipped LQR of the filter run at the measurement's time
+    /// (under the damping of that period) and predicted over the periods since (under each
+    /// one's damping), computed here step by step.
+    #[test]
+    fn the_delay_aware_lqg_filters_late_and_predicts_under_each_periods_damping() {
+        use crate::control::lqg::sensor_outputs;
+        let p = VehicleParams::thesis_half();
+        let names = names(p.model);
+        let lqg = ClippedLqg::new(
+            (0..16).map(|k| 300.0 * ((k as f64) * 0.7).sin()).collect(),
+            (0..80).map(|k| 0.01 * ((k as f64) * 0.3).cos()).collect(),
+            2,
+            8,
+        )
+        .unwrap();
+        let est =
+            Estimator::<2, 8>::new(lqg.clone(), &p, DamperModel::Linear, 0.01, 0.001).unwrap();
+        let hardware = DamperConstants::of_vehicle(&p);
+        let delay = 2;
+        let steps = 10;
+        // The damping over the period ending at step k (as the observation decodes it).
+        let fractions: Vec<[f32; 2]> = (0..steps)
+            .map(|k| [0.1 + 0.08 * k as f32, 0.9 - 0.07 * k as f32])
+            .collect();
+        let c: Vec<[f64; 2]> = fractions
+            .iter()
+            .map(|f| {
+                std::array::from_fn(|w| {
+                    hardware[w].c_min + f[w] as f64 * (hardware[w].c_max - hardware[w].c_min)
+                })
+            })
+            .collect();
+        let mut x = vec![[0.02, -0.3, 0.005, 0.2, -0.01, 0.6, 0.004, -0.4]];
+        for k in 1..steps {
+            let next = est.predict(&x[k - 1], &c[k]);
+            x.push(next);
+        }
+        let y = |j: usize| sensor_outputs(&est.car, &x[j], &c[j], &[0.0; 2]);
+        let setup = PolicySetup {
+            params: &p,
+            observation_names: &names,
+            normalize_actions: false,
+            gains: &[],
+            control_dt: 0.01,
+            physics_dt: 0.001,
+            damper: DamperModel::Linear,
+            observation_delay: delay,
+        };
+        let mut pi = ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg.clone()), &setup).unwrap();
+        let constants = DamperConstants::of_vehicle(&p);
+        let constants: [DamperConstants; 2] = [constants[0], constants[1]];
+        let mut e: Option<[f64; 8]> = None;
+        for k in 0..steps {
+            // The sensors show the measurement `delay` steps old (the first one before that).
+            let late = k.saturating_sub(delay);
+            let mut row: Vec<f32> = y(late).concat().iter().map(|v| *v as f32).collect();
+            row.extend(fractions[k]);
+            let mut action = [0.0f32; 2];
+            pi.act(&row, &mut action).unwrap();
+            let damping_of = |j: isize| c[j.max(0) as usize];
+            let k = k as isize;
+            // The measurement as the policy reads it (f32).
+            let seen: [[f64; SIGNALS_PER_CORNER]; 2] = std::array::from_fn(|w| {
+                std::array::from_fn(|i| row[w * SIGNALS_PER_CORNER + i] as f64)
+            });
+            let filtered = est.update(e.as_ref(), &damping_of(k - delay as isize), &seen);
+            e = Some(filtered);
+            let now = (1..=delay as isize).fold(filtered, |s, i| {
+                est.predict(&s, &damping_of(k - delay as isize + i))
+            });
+            let want = lqg.lqr.damping(&est.car, &constants, &now, &[0.0; 2]);
+            assert_eq!(action, [want[0] as f32, want[1] as f32], "step {k}");
+        }
+    }
+
     /// On the MR damper the LQG commands voltages, and its filter's known input is the
     /// coefficient the damper's inverse aims at, within the hardware's range.
     #[test]
@@ -994,7 +1077,7 @@ mod tests {
             gains: &[],
             control_dt: 0.01,
             physics_dt: 0.001,
-            damper: DamperModel::Mr(mr.clone()),
+            damper: DamperModel::Mr(mr),
             observation_delay: 2,
         };
         let mut pi = ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg), &setup).unwrap();

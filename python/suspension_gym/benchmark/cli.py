@@ -207,8 +207,9 @@ def main(argv: list[str] | None = None) -> int:
     if track is not None:
         if args.model is not None and ENV_IDS[args.model] != track.env_id:
             parser.error(f"argument --model: the {track.name} track is of the {track.env_id} environment")
-        if args.preview_distance or args.preview_noise is not None:
-            parser.error("argument --preview-distance: a track sets the environment; leave it out with --track")
+        for given, option in ((args.preview_distance, "--preview-distance"), (args.preview_noise is not None, "--preview-noise")):
+            if given:
+                parser.error(f"argument {option}: a track sets the environment; leave it out with --track")
         base = track.held_out if args.held_out else track.suite
         if args.quick:
             base = dataclasses.replace(QUICK_SUITE, env_id=base.env_id, env_kwargs=dict(base.env_kwargs), track=base.track)
@@ -238,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         suite.env_kwargs = {"preview_distance": args.preview_distance}
         if args.preview_noise:
             suite.env_kwargs["preview_noise"] = args.preview_noise
-    elif args.preview_noise is not None and track is None:
+    elif args.preview_noise is not None:
         parser.error("argument --preview-noise: applies to a preview: give --preview-distance > 0 too")
     # Every condition must make an environment: the environment's own checks (speeds, seeds,
     # durations) become usage errors before anything runs.
@@ -285,8 +286,8 @@ def main(argv: list[str] | None = None) -> int:
     out = pathlib.Path(args.out)
     evaluations = args.evaluations_cache if args.evaluations_cache is not None else out / "evaluations"
     results = run_suite(policies, suite, progress=lambda m: print(m, file=sys.stderr), cache=evaluations)
-    if not args.no_bound and track is not None and track.no_bound:
-        print(f"benchmark: no clairvoyant bound on the {track.name} track: {track.no_bound}", file=sys.stderr)
+    if not args.no_bound and track is not None and track.no_bound_reason:
+        print(f"benchmark: no clairvoyant bound on the {track.name} track: {track.no_bound_reason}", file=sys.stderr)
     elif not args.no_bound:
         cache = args.bounds_cache if args.bounds_cache is not None else out / "bounds"
         print(f"benchmark: clairvoyant bounds (cached in {cache}, looked up in the recorded ones first)", file=sys.stderr)
@@ -340,6 +341,17 @@ def _policies(
     for name in names:
         if name not in baselines.NAMES:
             parser.error(f"argument --policies: unknown policy {name!r}; known: {', '.join(baselines.NAMES)}")
+    if track is not None and track.observation_modes is not None:
+        # A law that needs another observation would see what the track does not give (the full
+        # state, exact where the track's sensors are noisy).
+        observed = {n: baselines.required_env_kwargs(n).get("observation_mode", "sensors") for n in names}
+        refused = [n for n, mode in observed.items() if mode not in track.observation_modes]
+        if refused and args.policies:
+            parser.error(
+                f"argument --policies: the {track.name} track observes {' or '.join(track.observation_modes)} only; "
+                f"{', '.join(refused)} need{'s' if len(refused) == 1 else ''} another observation"
+            )
+        names = tuple(n for n in names if n not in refused)
     if "passive" not in names:
         names = ("passive",) + tuple(names)
     gains = args.gains or "both"

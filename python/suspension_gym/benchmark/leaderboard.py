@@ -57,14 +57,15 @@ def rank(directory: pathlib.Path) -> dict[str, Any]:
     for e in _read(directory / "episodes.csv"):
         per_condition.setdefault(e["policy"], {}).setdefault(e["condition"], {})[e["seed"]] = float(e["return"])
     reference = per_condition[best]
-    rng = np.random.default_rng(0)
     for row in rows:
+        # Each row's own resamples: its interval does not depend on which other rows there are.
+        rng = np.random.default_rng(0)
         mine = per_condition[row["policy"]]
         differences = [np.array([mine[c][s] - reference[c][s] for s in reference[c]]) for c in reference]
         row["vs_best"] = float(np.mean(np.concatenate(differences)))
         row["vs_best_ci"] = bootstrap_interval(differences, rng) if row["policy"] != best else (0.0, 0.0)
     bound = None
-    if (directory / "bounds.csv").is_file():
+    if rows[0].get("gap_closed") and (directory / "bounds.csv").is_file():
         values = [float(r["bound_return"]) for r in _read(directory / "bounds.csv")]
         bound = sum(values) / len(values)
     return {"rows": rows, "bound": bound, "best": best}
@@ -98,7 +99,8 @@ def readme_table(root: pathlib.Path) -> str:
         for k, row in enumerate(rows[:README_TOP]):
             lines.append(_line([name, str(k + 1), f"`{row['policy']}`", _return(row), _gap(row, False)]))
         passive = next(r for r in rows if r["policy"] == "passive")
-        lines.append(_line([name, str(rows.index(passive) + 1), "`passive`", _return(passive), _gap(passive, False)]))
+        if rows.index(passive) >= README_TOP:
+            lines.append(_line([name, str(rows.index(passive) + 1), "`passive`", _return(passive), _gap(passive, False)]))
         bound = "n/a" if board["bound"] is None else f"{board['bound']:.1f}"
         lines.append(_line([name, "", "clairvoyant bound", bound, "100 %" if board["bound"] is not None else "n/a"]))
     return "\n".join(lines)
@@ -141,7 +143,9 @@ def leaderboards(root: pathlib.Path) -> str:
             out += [f"Not recorded yet (`python -m suspension_gym.benchmark --track {name} --out {track.recorded}`).", ""]
             continue
         if board["bound"] is None:
-            bound = f"No clairvoyant bound: {track.no_bound}."
+            bound = (
+                f"No clairvoyant bound: {track.no_bound_reason}." if track.no_bound_reason else "No clairvoyant bound recorded."
+            )
         else:
             bound = f"The clairvoyant bound's mean return: {board['bound']:.1f}."
         out += [f"{track.suite.describe()}. {bound} Recorded in `{track.recorded}/report.md`.", ""]

@@ -4,13 +4,14 @@ Reference: docs/benchmark.md, "Tracks"."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import pathlib
 from typing import Any
 
-from .. import FULL_CAR_ID, HALF_CAR_ID, data
+from .. import FULL_CAR_ID, HALF_CAR_ID
 from ..policies import baselines
-from ..policies.agents import SHIPPED_AGENTS
+from ..policies.agents import SHIPPED_AGENTS, find_shipped_agents
 from .preview_mpc import PreviewMpcReference
 from .robustness import MR_FORCE_SCALE, SENSOR_NOISE, payload_ranges
 from .suite import HELD_OUT_SUITE, TUNED_SUFFIX, Suite
@@ -43,7 +44,7 @@ class Track:
     #: The observation modes a policy may use on it (None: any).
     observation_modes: tuple[str, ...] | None = None
     #: Why the clairvoyant bound does not cover the track (None: it does).
-    no_bound: str | None = None
+    no_bound_reason: str | None = None
     #: Whether the benchmark's robustness section (variants of the ideal car) applies.
     robustness: bool = False
     #: Whether its laws have gains of their own, tuned in its environment (an entry of the
@@ -69,12 +70,14 @@ class Track:
     @property
     def suite(self) -> Suite:
         """The track's suite: the default grid in the track's environment."""
-        return Suite(env_id=self.env_id, env_kwargs=dict(self.env_kwargs), track=self._suite_track)
+        return Suite(env_id=self.env_id, env_kwargs=copy.deepcopy(self.env_kwargs), track=self._suite_track)
 
     @property
     def held_out(self) -> Suite:
         """The track's held-out suite: seeds nothing else uses, speeds off the suite's grid."""
-        return dataclasses.replace(HELD_OUT_SUITE, env_id=self.env_id, env_kwargs=dict(self.env_kwargs), track=self._suite_track)
+        return dataclasses.replace(
+            HELD_OUT_SUITE, env_id=self.env_id, env_kwargs=copy.deepcopy(self.env_kwargs), track=self._suite_track
+        )
 
     @property
     def _suite_track(self) -> str | None:
@@ -85,12 +88,7 @@ class Track:
     def agents(self) -> tuple[pathlib.Path, ...]:
         """The directories of the track's shipped agents that are in the package data (what
         :func:`~suspension_gym.benchmark.load_agent` takes)."""
-        found = []
-        for name in self.agent_names:
-            path = data.agents_dir() / name
-            if (path / "policy.npz").exists() or (path / "model.zip").exists():
-                found.append(path)
-        return tuple(found)
+        return tuple(find_shipped_agents(self.agent_names))
 
     def policies(self) -> dict[str, Any]:
         """The baselines as the benchmark evaluates them: a law's name, or the reference object
@@ -98,10 +96,10 @@ class Track:
         return {name: PreviewMpcReference() if name == "preview_mpc" else name for name in self.baselines}
 
 
-def _laws(env_kwargs: dict[str, Any], thesis: bool) -> tuple[str, ...]:
+def _both_gains(env_kwargs: dict[str, Any]) -> tuple[str, ...]:
+    """Every law the env gives something to at the thesis' gains, then at the tuned ones."""
     names = list(baselines.names_for(env_kwargs))
-    tuned = [n + TUNED_SUFFIX for n in names]
-    return tuple(names + tuned) if thesis else ("passive", *tuned)
+    return tuple(names + [n + TUNED_SUFFIX for n in names])
 
 
 def _sensor_laws() -> tuple[str, ...]:
@@ -122,7 +120,7 @@ _TRACKS = (
         "the thesis' half car: an ideal linear damper, exact sensors, one known car",
         HALF_CAR_ID,
         {},
-        _laws({}, thesis=True),
+        _both_gains({}),
         "baselines/results",
         tuple(p.name for p in SHIPPED_AGENTS),
         robustness=True,
@@ -139,7 +137,7 @@ _TRACKS = (
         tuple(f"cmaes_residual_lqg_realistic_seed{k}" for k in (1, 2, 3)),
         observation_modes=("sensors",),
         own_gains=True,
-        no_bound="the clairvoyant bound differentiates the linear and asymmetric dampers, not the MR damper's hysteresis",
+        no_bound_reason="the clairvoyant bound differentiates the linear and asymmetric dampers, not the MR damper's hysteresis",
     ),
     Track(
         "preview",
@@ -154,7 +152,7 @@ _TRACKS = (
         "the full car on isotropic two-track roads (the left and right tracks of one ISO 8608 surface)",
         FULL_CAR_ID,
         {},
-        _laws({}, thesis=True),
+        _both_gains({}),
         "baselines/results/full_car",
         tuple(f"cmaes_residual_lqg_full_car_seed{k}" for k in (1, 2, 3)),
         robustness=True,

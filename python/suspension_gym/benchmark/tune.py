@@ -391,10 +391,13 @@ def run(recipe: Recipe, laws: Sequence[str], out: pathlib.Path, command: str, jo
     )
     if entry is None:
         entry = {"model": recipe.model, "preset": recipe.preset, "reward_weights": weights, "laws": {}}
-        if recipe.track is not None:
-            # baselines.make(..., gains="tuned") picks this entry for an env made with these keywords.
-            entry.update({"track": recipe.track, "env_kwargs": dict(recipe.env_kwargs)})
         data["entries"].append(entry)
+    if recipe.track is not None:
+        # baselines.make(..., gains="tuned") picks this entry for an env made with these keywords;
+        # laws tuned under other keywords (the track's before a change) are dropped.
+        if json.dumps(entry.get("env_kwargs"), sort_keys=True) != json.dumps(recipe.env_kwargs, sort_keys=True):
+            entry["laws"] = {}
+        entry.update({"track": recipe.track, "env_kwargs": dict(recipe.env_kwargs)})
     run_record = {
         "command": command,
         **recipe.describe(),
@@ -464,7 +467,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         'baselines.make(..., gains="tuned") reads them.',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    parser.add_argument("--model", choices=sorted(ENV_IDS), default=None, help=f"vehicle model (default: {defaults.model})")
+    parser.add_argument(
+        "--model", choices=sorted(ENV_IDS), default=None, help=f"vehicle model (default: {defaults.model}, or the track's)"
+    )
     parser.add_argument(
         "--track",
         choices=tracks.NAMES,
@@ -509,8 +514,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         model = next(m for m, env_id in ENV_IDS.items() if env_id == track.env_id)
         if args.model is not None and args.model != model:
             parser.error(f"--model: the {track.name} track is of the {model} car, not the {args.model} car")
-        if args.preview_distance or args.preview_noise:
-            parser.error("--preview-distance: the track sets the environment; leave it out with --track")
+        for given, option in ((args.preview_distance, "--preview-distance"), (args.preview_noise, "--preview-noise")):
+            if given:
+                parser.error(f"{option}: the track sets the environment; leave it out with --track")
         env_kwargs = dict(track.env_kwargs)
     if args.preview_distance:
         env_kwargs["preview_distance"] = args.preview_distance

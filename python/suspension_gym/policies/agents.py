@@ -8,6 +8,7 @@ import json
 import pathlib
 import pickle
 import zipfile
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -259,10 +260,11 @@ def load_agent(path: str | pathlib.Path) -> AgentPolicy:
     return AgentPolicy(path)
 
 
-def find_shipped_agents() -> list[pathlib.Path]:
-    """The directories of the shipped agents (:data:`SHIPPED_AGENTS`) that are in the package data."""
+def find_shipped_agents(names: Sequence[str | pathlib.Path] = SHIPPED_AGENTS) -> list[pathlib.Path]:
+    """The directories of the shipped agents `names` (default :data:`SHIPPED_AGENTS`, the ideal
+    track's) that are in the package data."""
     found = []
-    for agent in SHIPPED_AGENTS:
+    for agent in names:
         candidate = data.agents_dir() / agent
         if (candidate / "policy.npz").exists() or (candidate / "model.zip").exists():
             found.append(candidate)

@@ -502,8 +502,19 @@ def spec_kwargs(env: Any) -> dict[str, Any]:
     return dict(getattr(spec, "kwargs", None) or {})
 
 
-def _same_value(a: Any, b: Any) -> bool:
-    return json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str)
+def _canonical(value: Any) -> Any:
+    """`value` with numbers as floats and sequences as lists, recursively (numpy scalars and
+    arrays included), so that keywords given as ``(0, 150)`` and recorded as ``[0.0, 150.0]``
+    compare equal."""
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, (bool, np.bool_, str)) or value is None:
+        return value.item() if isinstance(value, np.bool_) else value
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return float(value)
+    return value
 
 
 def _tuned_entry(
@@ -511,12 +522,11 @@ def _tuned_entry(
     reward_weights: Mapping[str, float] | None,
     path: str | pathlib.Path | None,
     env_kwargs: Mapping[str, Any] | None = None,
-    law: str | None = None,
 ) -> tuple[dict[str, Any], pathlib.Path]:
     """The entry of `model` and `reward_weights` tuned for the environment made with
     `env_kwargs`: of the entries whose own ``env_kwargs`` (a track's, see
     :mod:`suspension_gym.benchmark.tracks`) the env was made with, the one that names most
-    (with `law`: most of those that tuned it)."""
+    (the model's own entry names none)."""
     path = pathlib.Path(path) if path is not None else tuned_gains_path()
     data = load_tuned_gains(path)
     weights = dict(reward_weights) if reward_weights is not None else _core.default_reward_weights(model)
@@ -526,10 +536,10 @@ def _tuned_entry(
         for entry in data["entries"]
         if entry.get("model") == model
         and same_weights(entry.get("reward_weights", {}), weights)
-        and all(k in made_with and _same_value(made_with[k], v) for k, v in entry.get("env_kwargs", {}).items())
+        and all(k in made_with and _canonical(made_with[k]) == _canonical(v) for k, v in entry.get("env_kwargs", {}).items())
     ]
     if fitting:
-        return max(fitting, key=lambda e: (law is None or law in e.get("laws", {}), len(e.get("env_kwargs", {})))), path
+        return max(fitting, key=lambda e: len(e.get("env_kwargs", {}))), path
     tuned = "; ".join(f"{e.get('model')} car with {e.get('reward_weights')}" for e in data["entries"]) or "nothing"
     raise ValueError(
         f"invalid `gains`: no gains were tuned for the {model} car with reward weights {weights} "
@@ -571,7 +581,7 @@ def tuned_gains(
 def _tuned_for(
     name: str, facts: dict[str, Any], path: str | pathlib.Path | None, env_kwargs: Mapping[str, Any]
 ) -> dict[str, float]:
-    entry, path = _tuned_entry(facts["model"], facts["reward_weights"], path, env_kwargs, name)
+    entry, path = _tuned_entry(facts["model"], facts["reward_weights"], path, env_kwargs)
     if name not in entry["laws"]:
         where = f"--track {entry['track']}" if entry.get("track") else f"--model {facts['model']}"
         raise ValueError(

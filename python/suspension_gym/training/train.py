@@ -333,9 +333,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"argument --env-id: the {track.name} track is of {track.env_id}")
     args.env_id = track.env_id if track is not None else args.env_id or HALF_CAR_ID
     try:
-        env_kwargs = {**DEFAULT_ENV_KWARGS, **(track.env_kwargs if track else {}), **_parse_kwargs(args.env_kwarg)}
+        given = _parse_kwargs(args.env_kwarg)
     except ValueError as error:
         parser.error(str(error))
+    if track is not None and set(given) & set(track.env_kwargs):
+        changed = ", ".join(sorted(set(given) & set(track.env_kwargs)))
+        parser.error(f"argument --env-kwarg: the {track.name} track sets {changed}; leave it out with --track")
+    env_kwargs = {**DEFAULT_ENV_KWARGS, **(track.env_kwargs if track else {}), **given}
     if env_kwargs.get("normalize_actions") is not True:
         parser.error("argument --env-kwarg: training needs normalize_actions=true")
     residual_spec = None
