@@ -22,7 +22,8 @@ def bump_clip(
     results: dict[str, Any], rows: list[dict[str, Any]], policies: dict[str, Any], path: pathlib.Path
 ) -> pathlib.Path | None:
     """A short video (``bump_clip.mp4``) of the first episode of the trace condition (the
-    60 km/h bump) under the best classical law of the run (by mean reward) and the first trained
+    60 km/h bump) under the best classical law of the run (by mean reward; not a planning
+    reference) and the best trained
     agent (else the passive car), one above the other: :data:`CLIP_SECONDS` s at
     :data:`CLIP_FPS` frames per second, drawn by :mod:`suspension_gym.envs.render`. None without a
     bump condition."""
@@ -31,7 +32,8 @@ def bump_clip(
     if condition is None:
         return None
     reward = {r["policy"]: r["mean_reward"] for r in rows}
-    laws = [n for n in results["policies"] if not n.startswith("agent:")]
+    # A reference that plans each episode whole (preview_mpc) is no policy to drive step by step.
+    laws = [n for n in results["policies"] if not n.startswith("agent:") and not callable(getattr(policies[n], "plan", None))]
     agents = [n for n in results["policies"] if n.startswith("agent:")]
     shown = [max(laws, key=reward.__getitem__), max(agents, key=reward.__getitem__) if agents else "passive"]
     frames: list[list[np.ndarray]] = []
