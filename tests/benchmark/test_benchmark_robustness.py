@@ -147,12 +147,11 @@ def test_the_cli_writes_the_section_with_the_shipped_agents_from_any_directory(t
     assert policies[-len(shipped) :] == shipped and policies[0] == "passive"
     assert all(p.endswith(benchmark.TUNED_SUFFIX) for p in policies[2 : -len(shipped)])
     by = {(r["policy"], r["variant"]): r for r in rows}
-    # Every agent runs every variant, the residual one on the LQG excepted on the MR damper
-    # (its law refuses it).
+    # Every agent runs every variant (the residual one on the LQG too: its law models the MR
+    # damper through the damper's inverse).
     for agent in shipped:
         for variant in robustness.VARIANT_NAMES:
-            refused = by[(agent, variant)]["refused"]
-            assert bool(refused) == ("lqg" in agent and variant == "mr"), (agent, variant, refused)
+            assert not by[(agent, variant)]["refused"], (agent, variant)
     assert "robustness.csv" in run.stdout and "robustness_episodes.csv" in run.stdout
     # And without it.
     bare = tmp_path / "bare"

@@ -235,9 +235,7 @@ def test_bad_mr_settings_are_refused_by_name(kwargs, name):
 
 
 def test_what_cannot_model_the_mr_damper_refuses_it_by_name():
-    env = gym.make(HALF_CAR_ID, damper_model="mr")
-    with pytest.raises(ValueError, match="damper_model.*clipped_lqg"):
-        baselines.make("clipped_lqg", env)
+    # (The clipped LQG models it through its inverse: tests/policies/test_lqg.py.)
     from suspension_gym.benchmark import bound
 
     with pytest.raises(ValueError, match="damper_model.*clairvoyant"):

@@ -298,8 +298,10 @@ def test_draws_in_the_step_info_are_those_of_gymnasium_s_sync_vector_env_when_ep
     assert any(step.get("_param_payload") == [True, True] for step in native)
 
 
-def test_the_clairvoyant_bound_refuses_a_randomised_vehicle() -> None:
+def test_the_clairvoyant_bound_drives_each_episodes_drawn_vehicle() -> None:
+    # (Its return and gradient against the env's: tests/benchmark/test_bound.py.)
     from suspension_gym.benchmark import bound
 
-    with pytest.raises(ValueError, match=r"param_ranges.*configuration's vehicle"):
-        bound.make_episode(HALF, {"param_ranges": {"payload": (0, 100)}}, seed=0)
+    laden = {"param_ranges": {"payload": (0, 100)}, "episode_duration": 0.5}
+    returns = {bound.make_episode(HALF, laden, seed=s).episode_return(np.full((50, 2), 1000.0)) for s in (0, 1)}
+    assert len(returns) == 2

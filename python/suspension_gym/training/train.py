@@ -226,7 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--track",
         choices=tracks.NAMES,
         default=None,
-        help="train for a benchmark track: its environment and keywords under the training roads (--env-kwarg overrides them)",
+        help="train for a benchmark track: its environment and keywords under the training roads (default: none, "
+        "the --env-id's default environment)",
     )
     parser.add_argument(
         "--env-kwarg",
