@@ -70,7 +70,7 @@ def test_the_benchmark_runs_a_track_and_says_what_it_leaves_out(tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     assert "no clairvoyant bound on the realistic track" in result.stderr
     assert "no robustness section on the realistic track" in result.stderr
-    assert "no shipped agent of the realistic track" in result.stderr
+    assert "including agent 'cmaes_residual_lqg_realistic_seed1'" in result.stderr
     suite = json.loads((out / "suite.json").read_text())
     assert suite["track"] == "realistic" and suite["env_kwargs"]["damper_model"] == "mr"
     summary = (out / "summary.csv").read_text()
@@ -182,3 +182,21 @@ def test_a_track_keeps_its_observation_and_its_keywords(tmp_path, capsys):
     track = tracks.get("realistic")
     spelled = {**track.env_kwargs, "param_ranges": {"payload": (0, 150), "payload_position": (0, 1.2)}}
     assert baselines.tuned_gains("half", env_kwargs=spelled)["track"] == "realistic"
+
+
+def test_what_the_realistic_sensors_hide_is_worth_two_percent_to_the_lq_law():
+    """The docs' headroom figure: the tuned clipped LQR with the exact, undelayed state on the
+    realistic track's car (MR damper, payloads) against the track's recorded clipped LQG."""
+    import csv
+    import pathlib
+
+    root = pathlib.Path(__file__).resolve().parents[2]
+    track = tracks.get("realistic")
+    returns = []
+    for condition in track.suite.conditions():
+        kwargs = {k: v for k, v in condition.env_kwargs.items() if k not in ("observation_delay", "observation_noise")}
+        returns.append(benchmark.evaluate("clipped_lqr:tuned", HALF_CAR_ID, kwargs, condition.seeds)["return"])
+    exact = float(np.mean(np.concatenate(returns)))
+    with open(root / track.recorded / "summary.csv", newline="") as f:
+        lqg = next(float(r["mean_reward"]) for r in csv.DictReader(f) if r["policy"] == "clipped_lqg:tuned")
+    assert round(100 * (exact - lqg) / abs(lqg), 1) == 1.9, (exact, lqg)
