@@ -146,11 +146,17 @@ def test_the_robustness_at_a_glance_is_the_recorded_one():
     noise = [abs(float(r["change_pct"])) for (_, v), r in rows.items() if v == "noise"]
     assert "at most 1 %" in glance and round(max(noise), 1) <= 1.0
     lag = [float(rows[(p, "lag")]["change_pct"]) for p in ("clipped_lqr:tuned", "clipped_lqg:tuned")]
-    assert "lag costs them 6-7 %" in glance and all(6.0 <= round(x) <= 7.0 for x in lag)
-    best = float(re.search(r"clipped LQR stays the best \((-\d+\.\d)\)", glance).group(1))
+    assert "lag costs the LQ laws 6-7 %" in glance and all(6.0 <= round(x) <= 7.0 for x in lag)
+    # The LQG predicts over the delay: it loses less, still behind the tuned passive damper.
+    lqg = re.search(r"loses (\d+\.\d) % \((-\d+\.\d)\)", glance)
+    assert float(lqg.group(1)) == round(float(rows[("clipped_lqg:tuned", "delay")]["change_pct"]), 1)
+    assert float(lqg.group(2)) == mean("clipped_lqg:tuned", "delay") < passive
+    best = re.search(r"stay the best \((-\d+\.\d), (-\d+\.\d)\)", glance)
     mr = {p: float(r["mean_return"]) for (p, v), r in rows.items() if v == "mr" and not r["refused"]}
-    assert best == mean("clipped_lqr:tuned", "mr") and max(mr, key=mr.__getitem__) == "clipped_lqr:tuned"
-    laden = float(re.search(r"keeps it first \((-\d+\.\d)", glance).group(1))
+    ranked = sorted(mr, key=mr.__getitem__, reverse=True)
+    assert ranked[:2] == ["clipped_lqg:tuned", "clipped_lqr:tuned"]
+    assert (float(best.group(1)), float(best.group(2))) == (mean("clipped_lqg:tuned", "mr"), mean("clipped_lqr:tuned", "mr"))
+    laden = float(re.search(r"keeps the tuned clipped LQR first \((-\d+\.\d)", glance).group(1))
     payload = {p: float(r["mean_return"]) for (p, v), r in rows.items() if v == "payload"}
     assert laden == mean("clipped_lqr:tuned", "payload") and max(payload, key=payload.__getitem__) == "clipped_lqr:tuned"
     rises = [-float(rows[(p, "payload")]["change_pct"]) for p in payload]
