@@ -53,6 +53,27 @@ pub struct PolicySetup<'a> {
     pub observation_delay: usize,
 }
 
+impl<'a> PolicySetup<'a> {
+    /// The setup of the environments' defaults: the vehicle's own gains, a control period of
+    /// 0.01 s over RK4 steps of 0.001 s, the linear damper, no delay.
+    pub fn new(
+        params: &'a VehicleParams,
+        observation_names: &'a [String],
+        normalize_actions: bool,
+    ) -> Self {
+        Self {
+            params,
+            observation_names,
+            normalize_actions,
+            gains: &[],
+            control_dt: 0.01,
+            physics_dt: 0.001,
+            damper: DamperModel::Linear,
+            observation_delay: 0,
+        }
+    }
+}
+
 /// The names of the law gains of a vehicle: per damper (with its corner's suffix, e.g.
 /// `c_on_front`) `c_sky` (skyhook gain, N*s/m; the passive damping), `c_gnd` (groundhook gain,
 /// N*s/m) and `c_on` (on-state coefficient, N*s/m: the damping an on-off law commands when on,
@@ -598,16 +619,7 @@ impl ObservationPolicy {
     ) -> Result<Self> {
         Self::with_setup(
             PolicyLaw::Controller(controller),
-            &PolicySetup {
-                params,
-                observation_names,
-                normalize_actions,
-                gains: &[],
-                control_dt: 0.01,
-                physics_dt: 0.001,
-                damper: DamperModel::Linear,
-                observation_delay: 0,
-            },
+            &PolicySetup::new(params, observation_names, normalize_actions),
         )
     }
 
@@ -754,14 +766,8 @@ mod tests {
         let names = names(p.model);
         let gains = [("c_on_front".to_string(), 1000.0)];
         let setup = PolicySetup {
-            params: &p,
-            observation_names: &names,
-            normalize_actions: false,
             gains: &gains,
-            control_dt: 0.01,
-            physics_dt: 0.001,
-            damper: DamperModel::Linear,
-            observation_delay: 0,
+            ..PolicySetup::new(&p, &names, false)
         };
         let law = Controller::Law(Law::from_name("skyhook_on_off", &[]).unwrap());
         let mut pi =
@@ -803,16 +809,7 @@ mod tests {
         let p = VehicleParams::thesis_half();
         let names = names(p.model);
         let lqg = ClippedLqg::new(vec![400.0; 16], vec![0.05; 80], 2, 8).unwrap();
-        let setup = PolicySetup {
-            params: &p,
-            observation_names: &names,
-            normalize_actions: false,
-            gains: &[],
-            control_dt: 0.01,
-            physics_dt: 0.001,
-            damper: DamperModel::Linear,
-            observation_delay: 0,
-        };
+        let setup = PolicySetup::new(&p, &names, false);
         let make = || ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg.clone()), &setup).unwrap();
         let rows: Vec<Vec<f32>> = (0..3)
             .map(|r| {
@@ -886,16 +883,7 @@ mod tests {
         let mut names = names(p.model);
         names.pop();
         let lqg = ClippedLqg::new(vec![0.0; 4], vec![0.0; 20], 1, 4).unwrap();
-        let setup = PolicySetup {
-            params: &p,
-            observation_names: &names,
-            normalize_actions: false,
-            gains: &[],
-            control_dt: 0.01,
-            physics_dt: 0.001,
-            damper: DamperModel::Linear,
-            observation_delay: 0,
-        };
+        let setup = PolicySetup::new(&p, &names, false);
         let e = ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg), &setup).unwrap_err();
         assert!(e.message.contains("\"damping\""), "{e}");
     }
@@ -941,14 +929,8 @@ mod tests {
         };
         let policy = |delay| {
             let setup = PolicySetup {
-                params: &p,
-                observation_names: &names,
-                normalize_actions: false,
-                gains: &[],
-                control_dt: 0.01,
-                physics_dt: 0.001,
-                damper: DamperModel::Linear,
                 observation_delay: delay,
+                ..PolicySetup::new(&p, &names, false)
             };
             ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg.clone()), &setup).unwrap()
         };
@@ -970,14 +952,8 @@ mod tests {
             ObservationPolicy::with_setup(
                 PolicyLaw::Lqg(lqg.clone()),
                 &PolicySetup {
-                    params: &p,
-                    observation_names: &names,
-                    normalize_actions: false,
-                    gains: &[],
-                    control_dt: 0.01,
-                    physics_dt: 0.001,
-                    damper: DamperModel::Linear,
                     observation_delay: 1001,
+                    ..PolicySetup::new(&p, &names, false)
                 }
             )
             .unwrap_err()
@@ -1026,14 +1002,8 @@ mod tests {
         }
         let y = |j: usize| sensor_outputs(&est.car, &x[j], &c[j], &[0.0; 2]);
         let setup = PolicySetup {
-            params: &p,
-            observation_names: &names,
-            normalize_actions: false,
-            gains: &[],
-            control_dt: 0.01,
-            physics_dt: 0.001,
-            damper: DamperModel::Linear,
             observation_delay: delay,
+            ..PolicySetup::new(&p, &names, false)
         };
         let mut pi = ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg.clone()), &setup).unwrap();
         let constants = DamperConstants::of_vehicle(&p);
@@ -1071,14 +1041,9 @@ mod tests {
         let lqg = ClippedLqg::new(vec![400.0; 16], vec![0.05; 80], 2, 8).unwrap();
         let mr = MrDamper::spencer_1997(0.5).unwrap();
         let setup = PolicySetup {
-            params: &p,
-            observation_names: &names,
-            normalize_actions: false,
-            gains: &[],
-            control_dt: 0.01,
-            physics_dt: 0.001,
             damper: DamperModel::Mr(mr),
             observation_delay: 2,
+            ..PolicySetup::new(&p, &names, false)
         };
         let mut pi = ObservationPolicy::with_setup(PolicyLaw::Lqg(lqg), &setup).unwrap();
         let row: Vec<f32> = (0..names.len())
