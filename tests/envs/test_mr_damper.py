@@ -20,6 +20,7 @@ from scipy.interpolate import CubicSpline
 
 import suspension_gym
 from suspension_gym import FULL_CAR_ID, HALF_CAR_ID, QUARTER_CAR_ID, baselines
+from suspension_gym.benchmark import bound
 
 #: Spencer et al. (1997)'s identified parameters, SI (their N, cm, s, V values converted).
 SPENCER = dict(
@@ -234,12 +235,33 @@ def test_bad_mr_settings_are_refused_by_name(kwargs, name):
         suspension_gym.simulate(**kwargs)
 
 
-def test_what_cannot_model_the_mr_damper_refuses_it_by_name():
-    # (The clipped LQG models it through its inverse: tests/policies/test_lqg.py.)
-    from suspension_gym.benchmark import bound
-
-    with pytest.raises(ValueError, match="damper_model.*clairvoyant"):
-        bound.make_episode(HALF_CAR_ID, {"damper_model": "mr"}, 0)
+def test_the_clairvoyant_episode_is_the_envs_through_the_hysteresis():
+    """The bound's episode on the realistic track's damper and drawn cars: its return is the
+    env's for the same voltages, and its gradient the central differences' at steps of 1e-4 V
+    (larger ones straddle the hysteresis' switches between loading and unloading)."""
+    kwargs = {
+        "damper_model": "mr",
+        "mr_force_scale": 0.5,
+        "param_ranges": {"payload": (0.0, 150.0), "payload_position": (0.0, 1.2)},
+        "episode_duration": 0.5,
+        "road_class": "A",
+        "speed_kmh": 40.0,
+    }
+    episode = bound.make_episode(HALF_CAR_ID, kwargs, 4)
+    low, high = episode.bounds()
+    np.testing.assert_array_equal(high, 2.25)
+    x = (low + (0.2 + 0.6 * np.random.default_rng(0).random(low.shape)) * (high - low)).astype(np.float32)
+    env = gym.make(HALF_CAR_ID, **kwargs)
+    env.reset(seed=4)
+    total = sum(env.step(a)[1] for a in x)
+    x = x.astype(np.float64)
+    assert abs(total - episode.episode_return(x)) <= 1e-9 * abs(total)
+    value, gradient = episode.return_and_gradient(x)
+    assert value == episode.episode_return(x)
+    d = np.random.default_rng(1).normal(size=x.shape)
+    h = 1e-4
+    fd = (episode.episode_return(x + h * d) - episode.episode_return(x - h * d)) / (2 * h)
+    assert abs(fd - float(np.sum(gradient * d))) < 1e-6 * abs(fd)
 
 
 @pytest.mark.parametrize("env_id", [QUARTER_CAR_ID, HALF_CAR_ID])

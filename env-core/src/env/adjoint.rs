@@ -6,14 +6,17 @@
 //! itself (a one-environment [`Engine`] reset with the seed), and reads from it what the episode
 //! sees whatever the actions: the road heights under the wheels at every stage time of every
 //! control step (the engine's own sampling, [`Chunk::sample_road`]) and the initial state and
-//! damping. The forward pass then repeats the engine's step arithmetic with `T = f64`, calling
-//! the very functions the engine calls ([`Damper::clip`], [`Damper::respond`], [`Vehicle::eval`],
-//! [`Vehicle::derivative`], [`rk4_step`], [`Accumulator::push`]), so that its return equals the
-//! environment's for the same (f32) actions; the tests check it bit for bit.
+//! damping (and the MR damper's hysteretic state). The forward pass then repeats the engine's
+//! step arithmetic with `T = f64`, calling the very functions the engine calls
+//! ([`Damper::clip`], [`Damper::respond`], [`Vehicle::eval`], [`Vehicle::derivative`], for the
+//! MR damper [`Vehicle::eval_into_hysteretic`], [`Vehicle::derivative_hysteretic`],
+//! [`MrDamper::force_terms`] and [`MrDamper::advance`], [`rk4_step`], [`Accumulator::push`]),
+//! so that its return equals the environment's for the same (f32) actions; the tests check it
+//! bit for bit.
 //!
 //! The reverse pass is written by hand over a tape of the forward pass (per physics step: the
-//! state at each of the four RK4 stages, the damping held and the Wk-weighted heave
-//! acceleration):
+//! state at each of the four RK4 stages, the damping held, the MR damper's state at the step's
+//! start and the strokes at its end, and the Wk-weighted heave acceleration):
 //! - the reward: r_k = -sum_t w_t mean_substeps(square_t) (the travel term over
 //!   travel_limit^2), so each square of a substep has the constant adjoint
 //!   -w_t / substeps;
@@ -28,10 +31,18 @@
 //!   of [`eval_vjp`], generic over the body motions (heave, pitch, ...: see [`BodyMotions`]);
 //! - the damper lag (the exact exponential of [`Damper::respond`]): linear in the command and
 //!   the previous coefficient, its two weights read off the damper itself;
+//! - the MR damper ([`crate::vehicle::MrDamper`]): its hysteretic states (z, y) are two more
+//!   states per damper, carried from step to step. Its force terms at the step's start
+//!   ([`MrDamper::force_terms_vjp`]) and their advance over the step, which reads the strokes
+//!   at its start and its end ([`MrDamper::advance_vjp`]), are transposed by hand; the
+//!   voltage's adjoint comes through the field ([`MrDamper::field_vjp`]);
 //! - the clip of the command and, with `normalize_actions`, the linear map of [-1, 1].
 //!
-//! Kinks. The model is piecewise linear: the tyre force is max(k_t (road - x2), -static load)
-//! with lift-off, the bump stop k_b ((D - L)^+ + (D + L)^-), the command clipped to
+//! Kinks. The model is piecewise linear (but for the MR damper, smooth between its kinks): the
+//! tyre force is max(k_t (road - x2), -static load) with lift-off, the bump stop
+//! k_b ((D - U)^+ + (D - L)^-) (U, L the stroke's limits from the car's static position), the
+//! MR damper's hysteresis (loading or unloading, the sign of its step, the straight part's end,
+//! the Pade approximant's clamp: [`MrDamper::advance_vjp`]), the command clipped to
 //! [c_min, c_max]. The adjoint differentiates the branch the forward pass evaluated (the one
 //! [`crate::real::Real::max`] / `min` select: the floor when the raw tyre force is not above it,
 //! the bump stop when the stroke is strictly beyond the limit): a subgradient at a kink, the
@@ -47,7 +58,9 @@ use crate::error::{Error, Result};
 use crate::integrate::{StageTime, rk4_step};
 use crate::metrics::{Accumulator, MetricConstants, WkState};
 use crate::real::Real;
-use crate::vehicle::{Damper, ModelVisitor, Vehicle};
+use crate::vehicle::{
+    Damper, LaneConstants, ModelVisitor, MrDamper, MrField, MrState, Outputs, Vehicle,
+};
 
 /// Body motions the adjoint knows (heave, pitch, roll).
 pub const MAX_BODY_MOTIONS: usize = 3;
@@ -136,15 +149,19 @@ impl<const W: usize> OutputAdjoint<W> {
 /// adds to `s_bar` and `c_bar` the adjoints of the state and of the damping given the adjoint
 /// `ds_bar` of the state derivative and `out_bar` of the tyre forces and strokes. Reads of the
 /// vehicle: `spring_stiffness`, `tire_stiffness`, `tire_force_floor`, `inv_unsprung_mass`,
-/// `options.travel_limit`, `options.bump_stop_stiffness`, `options.damper`, `has_anti_roll`,
-/// `anti_roll_stiffness`, `anti_roll_partner`, `WHEEL_OFFSET`, `HAS_ROLL`, and through `body`
-/// the levers and inertias ([`BodyMotions::of`]).
+/// `options.travel_limit` and `static_sag` (the bump stops), `options.bump_stop_stiffness`,
+/// `options.damper`, `has_anti_roll`, `anti_roll_stiffness`, `anti_roll_partner`,
+/// `WHEEL_OFFSET`, `HAS_ROLL`, and through `body`
+/// the levers and inertias ([`BodyMotions::of`]). Returns the adjoint of each suspension force
+/// F_w (the MR damper's held force, a term of F_w, has that adjoint).
 ///
 /// Forward (per wheel w, thesis eqs 2.4-2.6, 2.17-2.22, 4.10-4.13):
 /// ```text
 /// D_w = sum_m lever[m][w] q_m - x2_w          V_w = sum_m lever[m][w] q_m_dot - x2_w_dot
-/// F_w = k_s D_w + c_w V_w + k_b ((D_w - L)^+ + (D_w + L)^-) + k_arb,w (D_w - D_partner(w))
-///       (asymmetric damper: c_w (V_w^+ + r V_w^-) in place of c_w V_w, r the compression ratio)
+/// F_w = k_s D_w + c_w V_w + k_b ((D_w - U_w)^+ + (D_w - L_w)^-) + k_arb,w (D_w - D_partner(w))
+///       (asymmetric damper: c_w (V_w^+ + r V_w^-) in place of c_w V_w, r the compression ratio;
+///       MR damper: c_w its viscous coefficient, plus its held force;
+///       U_w, L_w = static sag +/- travel limit, [`Vehicle::bump_stop_strokes`])
 /// T_w = max(k_t (road_w - x2_w), floor_w)
 /// x2_w_ddot = (F_w + T_w) / M_u,w             q_m_ddot = -sum_w lever[m][w] F_w * inv_inertia_m
 /// ```
@@ -160,7 +177,7 @@ pub fn eval_vjp<const W: usize, const S: usize>(
     out_bar: &OutputAdjoint<W>,
     s_bar: &mut [f64; S],
     c_bar: &mut [f64; W],
-) {
+) -> [f64; W] {
     let offset = Vehicle::<W, S>::WHEEL_OFFSET;
     let kin = car.kinematics(s);
     // Body motions: d q_m / dt = q_m_dot, d q_m_dot / dt = Q_m * inv_inertia_m.
@@ -188,15 +205,14 @@ pub fn eval_vjp<const W: usize, const S: usize>(
     }
     // Suspension forces: F_w = k_s D_w + c_w V_w + bump stop + anti-roll bar. (A further force
     // term adds its transposed term here.)
-    let limit = car.options.travel_limit;
     let bump_stop_stiffness = car.options.bump_stop_stiffness;
     let mut stroke_bar = [0.0; W];
     let mut velocity_bar = [0.0; W];
     for w in 0..W {
         let stroke = kin.stroke[w];
-
+        let (lower, upper) = car.bump_stop_strokes(w);
         let mut d = force_bar[w] * car.spring_stiffness[w] + out_bar.stroke[w];
-        if bump_stop_stiffness > 0.0 && (stroke - limit > 0.0 || stroke + limit < 0.0) {
+        if bump_stop_stiffness > 0.0 && (stroke - upper > 0.0 || stroke - lower < 0.0) {
             d += force_bar[w] * bump_stop_stiffness;
         }
         stroke_bar[w] += d;
@@ -227,6 +243,22 @@ pub fn eval_vjp<const W: usize, const S: usize>(
         s_bar[offset + 2 * w] -= stroke_bar[w];
         s_bar[offset + 2 * w + 1] -= velocity_bar[w];
     }
+    force_bar
+}
+
+/// Adds `stroke_bar`, the adjoint of suspension `w`'s stroke D_w = sum_m lever[m][w] q_m - x2_w,
+/// to the state adjoint `s_bar`.
+#[inline(always)]
+fn add_stroke_adjoint<const W: usize, const S: usize>(
+    body: &BodyMotions<W>,
+    w: usize,
+    stroke_bar: f64,
+    s_bar: &mut [f64; S],
+) {
+    for m in 0..body.count {
+        s_bar[2 * m] += body.lever[m][w] * stroke_bar;
+    }
+    s_bar[Vehicle::<W, S>::WHEEL_OFFSET + 2 * w] -= stroke_bar;
 }
 
 /// The forward pass's record of one physics step.
@@ -234,16 +266,20 @@ pub fn eval_vjp<const W: usize, const S: usize>(
 struct TapeEntry<const W: usize, const S: usize> {
     /// The state at the four RK4 stages: the step's start, then the three stage states.
     stages: [[f64; S]; 4],
-    /// The damping held over the step.
+    /// The damping held over the step (the MR damper's voltage).
     held: [f64; W],
+    /// The MR damper's hysteretic state at the step's start, and the strokes at its end.
+    mr: MrState<f64, W>,
+    stroke_end: [f64; W],
 }
 
-/// Where a forward pass starts, and where it ends: the state, the damper's coefficient and the
-/// metric accumulator (its Wk filter's state).
+/// Where a forward pass starts, and where it ends: the state, the damper's coefficient, the MR
+/// damper's hysteretic state and the metric accumulator (its Wk filter's state).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Start<const W: usize, const S: usize> {
     pub(super) state: [f64; S],
     pub(super) coefficient: [f64; W],
+    pub(super) mr: MrState<f64, W>,
     pub(super) accumulator: Accumulator<f64, W>,
 }
 
@@ -253,6 +289,8 @@ pub(super) struct Episode<const W: usize, const S: usize> {
     pub(super) car: Vehicle<W, S>,
     body: BodyMotions<W>,
     pub(super) damper: Damper<W>,
+    /// The MR damper, if the damper is one.
+    mr: Option<MrDamper>,
     metrics: MetricConstants<W>,
     /// The damper's lag over a physics step: weight of the old coefficient in the held one and
     /// in the next one (both 0 for an ideal damper).
@@ -319,6 +357,12 @@ impl<const W: usize, const S: usize> Episode<W, S> {
         let initial = Start {
             state: std::array::from_fn(|k| chunk.state[k].lane(0)),
             coefficient: std::array::from_fn(|w| chunk.coefficient[w].lane(0)),
+            mr: MrState {
+                hysteresis: std::array::from_fn(|w| chunk.mr.hysteresis[w].lane(0)),
+                internal_displacement: std::array::from_fn(|w| {
+                    chunk.mr.internal_displacement[w].lane(0)
+                }),
+            },
             accumulator: Accumulator::<f64, W>::new(),
         };
         // The road under the wheels at every stage time, sampled as the engine samples it.
@@ -337,10 +381,12 @@ impl<const W: usize, const S: usize> Episode<W, S> {
         let held = shared.damper.respond(&mut unit, &[0.0; W]);
         let config = &shared.config;
         let travel = config.options.travel_limit;
+        let mr = car.options.mr().copied();
         Ok(Self {
             car,
             body,
             damper: shared.damper,
+            mr,
             metrics: shared.metrics,
             mean_retention: held[0],
             retention: unit[0],
@@ -433,6 +479,61 @@ impl<const W: usize, const S: usize> Episode<W, S> {
         })
     }
 
+    /// The strokes (m) of the state `state`, as the engine reads them.
+    #[inline(always)]
+    fn strokes(constants: &LaneConstants<f64, W>, state: &[f64; S]) -> [f64; W] {
+        std::array::from_fn(|w| Vehicle::<W, S>::wheel_kinematics_of(constants, state, w).stroke)
+    }
+
+    /// The damping a physics step acts with under the held command `held`: `held` itself and no
+    /// held force, or for the MR damper in the state `mr` with the strokes `stroke_start` at
+    /// the step's start, its viscous coefficient and held force ([`MrDamper::force_terms`]) and
+    /// the field they came from.
+    #[inline(always)]
+    fn acting(
+        &self,
+        held: &[f64; W],
+        mr: &MrState<f64, W>,
+        stroke_start: &[f64; W],
+    ) -> ([f64; W], [f64; W], [MrField<f64>; W]) {
+        let (mut acting, mut held_force) = (*held, [0.0; W]);
+        let mut fields = [MrField::zero(); W];
+        if let Some(damper) = &self.mr {
+            for w in 0..W {
+                fields[w] = damper.field(held[w]);
+                (acting[w], held_force[w]) = damper.force_terms(
+                    &fields[w],
+                    mr.hysteresis[w],
+                    mr.internal_displacement[w],
+                    stroke_start[w],
+                );
+            }
+        }
+        (acting, held_force, fields)
+    }
+
+    /// The equations of motion as the engine evaluates them for this damper (see
+    /// [`Self::acting`]).
+    #[inline(always)]
+    fn eval(
+        &self,
+        constants: &LaneConstants<f64, W>,
+        state: &[f64; S],
+        acting: &[f64; W],
+        held_force: &[f64; W],
+        road: &[f64; W],
+    ) -> ([f64; S], Outputs<f64, W>) {
+        if self.mr.is_some() {
+            let mut out = Outputs::zeroed();
+            let ds = self
+                .car
+                .eval_into_hysteretic(constants, state, acting, held_force, road, &mut out);
+            (ds, out)
+        } else {
+            self.car.eval(state, acting, road)
+        }
+    }
+
     /// The forward pass: the engine's step arithmetic with `T = f64`. With `record` the tape
     /// the reverse pass reads is kept.
     pub(super) fn forward(&mut self, actions: &[f64], record: bool) -> ForwardResult {
@@ -451,6 +552,7 @@ impl<const W: usize, const S: usize> Episode<W, S> {
         let Start {
             mut state,
             mut coefficient,
+            mut mr,
             mut accumulator,
         } = self.initial;
         let vehicle_constants = self.car.lane_constants::<f64>();
@@ -466,7 +568,9 @@ impl<const W: usize, const S: usize> Episode<W, S> {
             for sub in 0..substeps {
                 let held = self.damper.respond(&mut coefficient, &command);
                 let road0 = road[2 * sub];
-                let (k1, out) = self.car.eval(&state, &held, &road0);
+                let stroke_start = Self::strokes(&vehicle_constants, &state);
+                let (acting, held_force, fields) = self.acting(&held, &mr, &stroke_start);
+                let (k1, out) = self.eval(&vehicle_constants, &state, &acting, &held_force, &road0);
                 let squares = accumulator.push(
                     &self.metrics,
                     &vehicle_constants,
@@ -481,6 +585,7 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                 let mut stages = [state; 4];
                 let mut stage = 1;
                 let car = &self.car;
+                let hysteretic = self.mr.is_some();
                 let next = rk4_step(&state, &k1, dt, |s, time| {
                     if record {
                         stages[stage] = *s;
@@ -490,10 +595,33 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                         StageTime::Mid => &road[2 * sub + 1],
                         StageTime::End => &road[2 * sub + 2],
                     };
-                    car.derivative(s, &held, r)
+                    if hysteretic {
+                        car.derivative_hysteretic(&vehicle_constants, s, &acting, &held_force, r)
+                    } else {
+                        car.derivative(s, &held, r)
+                    }
                 });
+                let mr_start = mr;
+                let stroke_end = Self::strokes(&vehicle_constants, &next);
+                if let Some(damper) = &self.mr {
+                    for w in 0..W {
+                        damper.advance(
+                            &fields[w],
+                            &mut mr.hysteresis[w],
+                            &mut mr.internal_displacement[w],
+                            stroke_start[w],
+                            stroke_end[w],
+                            dt,
+                        );
+                    }
+                }
                 if record {
-                    tape.push(TapeEntry { stages, held });
+                    tape.push(TapeEntry {
+                        stages,
+                        held,
+                        mr: mr_start,
+                        stroke_end,
+                    });
                     weighted.push(self.metrics.wk.filter(&mut wk_state, out.heave_acc));
                 }
                 state = next;
@@ -521,6 +649,7 @@ impl<const W: usize, const S: usize> Episode<W, S> {
         self.end = Start {
             state,
             coefficient,
+            mr,
             accumulator,
         };
         result
@@ -554,6 +683,10 @@ impl<const W: usize, const S: usize> Episode<W, S> {
         }
         let mut lambda = [0.0; S];
         let mut coefficient_bar = [0.0; W];
+        // The MR damper's hysteretic state's adjoint (after the physics step being reversed).
+        let mut hysteresis_bar = [0.0; W];
+        let mut internal_bar = [0.0; W];
+        let vehicle_constants = self.car.lane_constants::<f64>();
         let (one_minus_mean, one_minus_retention) =
             (1.0 - self.mean_retention, 1.0 - self.retention);
         for k in (0..self.steps).rev() {
@@ -565,7 +698,34 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                 let entry = &self.tape[i];
                 let held = &entry.held;
                 let [s0, s1, s2, s3] = &entry.stages;
-                let mut held_bar = [0.0; W];
+                let stroke_start = Self::strokes(&vehicle_constants, s0);
+                let (acting, held_force, fields) = self.acting(held, &entry.mr, &stroke_start);
+                // The MR damper's step (MrDamper::advance) read the strokes at the start and
+                // at the end of the step: its adjoint first, the end's into the next state's.
+                let mut field_bar = [MrField::zero(); W];
+                let mut stroke_start_bar = [0.0; W];
+                if let Some(damper) = &self.mr {
+                    for w in 0..W {
+                        let (z_bar, y_bar, start_bar, end_bar) = damper.advance_vjp(
+                            &fields[w],
+                            entry.mr.hysteresis[w],
+                            entry.mr.internal_displacement[w],
+                            stroke_start[w],
+                            entry.stroke_end[w],
+                            dt,
+                            hysteresis_bar[w],
+                            internal_bar[w],
+                            &mut field_bar[w],
+                        );
+                        (hysteresis_bar[w], internal_bar[w]) = (z_bar, y_bar);
+                        stroke_start_bar[w] = start_bar;
+                        add_stroke_adjoint(&self.body, w, end_bar, &mut lambda);
+                    }
+                }
+                // The adjoints of the coefficient the step acts with and of the MR damper's
+                // held force (a term of the suspension force).
+                let mut acting_bar = [0.0; W];
+                let mut held_force_bar = [0.0; W];
                 // next = s0 + (k1 + 2 k2 + 2 k3 + k4) dt/6, k2 = f(s0 + k1 dt/2),
                 // k3 = f(s0 + k2 dt/2), k4 = f(s0 + k3 dt).
                 let mut s0_bar = lambda;
@@ -583,17 +743,20 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                     (s1, half_step, sixth, half),
                 ] {
                     let mut stage_bar = [0.0; S];
-                    eval_vjp(
+                    let force_bar = eval_vjp(
                         &self.car,
                         &self.body,
                         stage,
-                        held,
+                        &acting,
                         stage_road,
                         &k_bar,
                         &OutputAdjoint::ZERO,
                         &mut stage_bar,
-                        &mut held_bar,
+                        &mut acting_bar,
                     );
+                    for w in 0..W {
+                        held_force_bar[w] += force_bar[w];
+                    }
                     for j in 0..S {
                         s0_bar[j] += stage_bar[j];
                         k_bar[j] = lambda[j] * weight + stage_bar[j] * offset;
@@ -601,7 +764,7 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                 }
                 // The first stage also yields the reward's squares (Accumulator::push).
                 let road0 = &road[2 * sub];
-                let (_, out) = self.car.eval(s0, held, road0);
+                let (_, out) = self.eval(&vehicle_constants, s0, &acting, &held_force, road0);
                 // Heave through the Wk filter; pitch and roll directly (ds[2m + 1]).
                 k_bar[1] += self.wk_bar[i];
                 let accelerations = [out.heave_acc, out.pitch_acc, out.roll_acc];
@@ -615,17 +778,43 @@ impl<const W: usize, const S: usize> Episode<W, S> {
                         2.0 * g[TYRE] * (out.tire_force[w] * inv_load) * inv_load;
                     out_bar.stroke[w] = 2.0 * g[RewardWeights::TRAVEL] * out.kinematics.stroke[w];
                 }
-                eval_vjp(
+                let force_bar = eval_vjp(
                     &self.car,
                     &self.body,
                     s0,
-                    held,
+                    &acting,
                     road0,
                     &k_bar,
                     &out_bar,
                     &mut s0_bar,
-                    &mut held_bar,
+                    &mut acting_bar,
                 );
+                // The command held: the coefficient itself, or the MR damper's voltage through
+                // its force terms (MrDamper::force_terms) and the field.
+                let mut held_bar = acting_bar;
+                if let Some(damper) = &self.mr {
+                    for w in 0..W {
+                        held_force_bar[w] += force_bar[w];
+                        let (z_bar, y_bar, start_bar) = damper.force_terms_vjp(
+                            &fields[w],
+                            entry.mr.hysteresis[w],
+                            entry.mr.internal_displacement[w],
+                            stroke_start[w],
+                            acting_bar[w],
+                            held_force_bar[w],
+                            &mut field_bar[w],
+                        );
+                        hysteresis_bar[w] += z_bar;
+                        internal_bar[w] += y_bar;
+                        add_stroke_adjoint(
+                            &self.body,
+                            w,
+                            stroke_start_bar[w] + start_bar,
+                            &mut s0_bar,
+                        );
+                        held_bar[w] = damper.field_vjp(&field_bar[w]);
+                    }
+                }
                 lambda = s0_bar;
                 // The damper: held = cmd + (c - cmd) m, next c = cmd + (c - cmd) r.
                 for w in 0..W {
@@ -721,12 +910,6 @@ impl ClairvoyantEpisode {
                 Ok(Box::new(Episode::<W, S>::new(self.config, self.seed)?))
             }
         }
-        if config.options.mr().is_some() {
-            return Err(Error::invalid(
-                "damper_model",
-                "the clairvoyant bound differentiates the linear and asymmetric dampers only, not the MR damper's hysteresis",
-            ));
-        }
         let model = config.params.model;
         Ok(Self {
             model: model.dispatch(Build { config, seed })?,
@@ -790,6 +973,25 @@ mod tests {
         ])
     }
 
+    /// The MR damper at force scale `scale` (its default lag, the current driver's).
+    fn mr(scale: f64) -> Vec<(&'static str, Value)> {
+        vec![
+            ("damper_model", Value::Str("mr".into())),
+            ("mr_force_scale", Value::Float(scale)),
+        ]
+    }
+
+    /// A payload drawn per episode (the car's static sag moves).
+    fn payloads() -> Vec<(&'static str, Value)> {
+        vec![(
+            "param_ranges",
+            Value::MapOfFloats(vec![
+                ("payload".into(), vec![50.0, 150.0]),
+                ("payload_position".into(), vec![0.5, 1.2]),
+            ]),
+        )]
+    }
+
     /// A wandering damping sequence inside the bounds, f32-representable.
     fn actions(episode: &ClairvoyantEpisode, phase: f64) -> Vec<f64> {
         let (lo, hi) = episode.bounds();
@@ -817,6 +1019,10 @@ mod tests {
     }
 
     fn gradient_error(config: EnvConfig, seed: u64) -> f64 {
+        gradient_error_at(config, seed, 1e-3)
+    }
+
+    fn gradient_error_at(config: EnvConfig, seed: u64, h: f64) -> f64 {
         let mut episode = ClairvoyantEpisode::new(config, seed).unwrap();
         let x = actions(&episode, 0.3);
         let mut grad = vec![0.0; x.len()];
@@ -825,7 +1031,6 @@ mod tests {
         let direction: Vec<f64> = (0..x.len())
             .map(|i| ((i * 7919 % 101) as f64 / 50.0 - 1.0) * 10.0)
             .collect();
-        let h = 1e-3;
         let at = |episode: &mut ClairvoyantEpisode, t: f64| {
             let y: Vec<f64> = x.iter().zip(&direction).map(|(a, d)| a + t * d).collect();
             episode.forward(&y).unwrap().episode_return
@@ -865,6 +1070,23 @@ mod tests {
                     ("travel_limit", Value::Float(0.03)),
                 ],
             ),
+            (ModelKind::Half, mr(0.5)),
+            (ModelKind::Quarter, mr(1.0)),
+            (ModelKind::Full, mr(0.5)),
+            (
+                ModelKind::Half,
+                [
+                    mr(0.5),
+                    payloads(),
+                    vec![
+                        ("normalize_actions", Value::Bool(true)),
+                        ("road_class", Value::Str("D".into())),
+                        ("bump_stop_stiffness", Value::Float(2e5)),
+                        ("travel_limit", Value::Float(0.1)),
+                    ],
+                ]
+                .concat(),
+            ),
         ] {
             let mut extra = extra;
             extra.push(("episode_duration", Value::Float(1.0)));
@@ -903,6 +1125,112 @@ mod tests {
             assert!(
                 error < 1e-6,
                 "{model:?} tau {tau} {damper}: relative error {error:e}"
+            );
+        }
+    }
+
+    /// The MR damper: its adjoint runs through the hysteretic states (MrDamper::advance_vjp,
+    /// force_terms_vjp), against central differences on smooth episodes, with and without the
+    /// driver's lag, on every model, and on a laden car drawn per episode.
+    #[test]
+    fn the_gradient_matches_central_differences_through_the_mr_damper() {
+        for (model, scale, extra) in [
+            (ModelKind::Half, 0.5, vec![]),
+            (
+                ModelKind::Half,
+                0.5,
+                vec![("damper_tau", Value::Float(0.0))],
+            ),
+            (ModelKind::Quarter, 1.0, vec![]),
+            (ModelKind::Full, 0.5, vec![]),
+            (ModelKind::Half, 0.5, payloads()),
+        ] {
+            let config = config(
+                model,
+                &[
+                    mr(scale),
+                    extra.clone(),
+                    vec![
+                        ("episode_duration", Value::Float(0.5)),
+                        ("road_class", Value::Str("A".into())),
+                        ("speed_kmh", Value::Float(40.0)),
+                    ],
+                ]
+                .concat(),
+            );
+            // Steps of 1e-4 V: the hysteresis switches branch (loading, unloading) within
+            // larger ones, where the return is continuous but its derivative is not (at 1e-2 V
+            // central differences are 1 % off, at 1e-4 V within 1e-9).
+            let error = gradient_error_at(config, 3, 1e-5);
+            assert!(
+                error < 1e-6,
+                "{model:?} MR x {scale} {extra:?}: relative error {error:e}"
+            );
+        }
+    }
+
+    /// The bump stops act beyond the travel limit from the car's static position
+    /// ([`Vehicle::bump_stop_strokes`]: a laden car drawn per episode sags): the VJP of the
+    /// equations of motion takes the branch they take, against central differences, at
+    /// strokes where the nominal car's stops and the sagged car's differ (front: past the
+    /// nominal limit, within the sagged one; rear: the other way).
+    #[test]
+    fn the_vjp_takes_the_bump_stops_of_the_sagged_car() {
+        let options = crate::vehicle::ModelOptions {
+            bump_stop_stiffness: 2e5,
+            travel_limit: 0.03,
+            ..Default::default()
+        };
+        let mut car = crate::vehicle::half_car::HalfCar::new(
+            &crate::vehicle::VehicleParams::thesis_half(),
+            options,
+        )
+        .unwrap();
+        car.static_sag = [-0.02, -0.01];
+        let body = BodyMotions::of(&car).unwrap();
+        // Heave and pitch at zero displacement; strokes -0.04 m (front) and 0.025 m (rear).
+        let s = [0.0, 0.1, 0.0, -0.05, 0.04, 0.3, -0.025, -0.2];
+        let c = [1500.0, 2500.0];
+        let road = [0.041, -0.026];
+        let kin = car.kinematics(&s);
+        assert!((kin.stroke[0] + 0.04).abs() < 1e-12 && (kin.stroke[1] - 0.025).abs() < 1e-12);
+        let ds_bar: [f64; 8] = std::array::from_fn(|j| ((j * 37 % 11) as f64 - 5.0) * 0.1);
+        let (mut s_bar, mut c_bar) = ([0.0; 8], [0.0; 2]);
+        eval_vjp(
+            &car,
+            &body,
+            &s,
+            &c,
+            &road,
+            &ds_bar,
+            &OutputAdjoint::ZERO,
+            &mut s_bar,
+            &mut c_bar,
+        );
+        let dot = |s: &[f64; 8], c: &[f64; 2]| -> f64 {
+            let ds = car.derivative(s, c, &road);
+            ds.iter().zip(&ds_bar).map(|(a, b)| a * b).sum()
+        };
+        let h = 1e-7;
+        for j in 0..8 {
+            let (mut plus, mut minus) = (s, s);
+            plus[j] += h;
+            minus[j] -= h;
+            let fd = (dot(&plus, &c) - dot(&minus, &c)) / (2.0 * h);
+            assert!(
+                (fd - s_bar[j]).abs() <= 1e-6 * fd.abs().max(1.0),
+                "state {j}: central differences {fd}, VJP {}",
+                s_bar[j]
+            );
+        }
+        for w in 0..2 {
+            let (mut plus, mut minus) = (c, c);
+            plus[w] += 1e-3;
+            minus[w] -= 1e-3;
+            let fd = (dot(&s, &plus) - dot(&s, &minus)) / 2e-3;
+            assert!(
+                (fd - c_bar[w]).abs() <= 1e-9 * fd.abs().max(1.0),
+                "damper {w}"
             );
         }
     }

@@ -275,6 +275,150 @@ impl MrDamper {
         T::select(negative, -w, w)
     }
 
+    /// The adjoint of the voltage `u` (V) given the adjoints `bar` of the field's c0, c1 and
+    /// alpha at it (each affine in `u`; `bar.inv_total` is not read: [`Self::force_terms_vjp`]
+    /// carries 1 / (c0 + c1) into c0's and c1's adjoints, and [`Self::advance_vjp`] reads
+    /// c0 + c1 itself).
+    pub fn field_vjp(&self, bar: &MrField<f64>) -> f64 {
+        bar.c0 * self.c0b + bar.c1 * self.c1b + bar.alpha * self.alpha_b
+    }
+
+    /// The vector-Jacobian product of [`Self::force_terms`] (for `T = f64`): given the adjoints
+    /// of the viscous coefficient and of the held force, adds to `field_bar` the adjoints of c0,
+    /// c1 and alpha, and returns those of the hysteresis, the internal displacement and the
+    /// stroke.
+    #[allow(clippy::too_many_arguments)]
+    pub fn force_terms_vjp(
+        &self,
+        field: &MrField<f64>,
+        hysteresis: f64,
+        internal: f64,
+        stroke: f64,
+        viscous_bar: f64,
+        held_bar: f64,
+        field_bar: &mut MrField<f64>,
+    ) -> (f64, f64, f64) {
+        // share = c1 / (c0 + c1); viscous = c0 share;
+        // held = share (alpha z + k0 (x - y)) + k1 x.
+        let share = field.c1 * field.inv_total;
+        let inner = field.alpha * hysteresis + (stroke - internal) * self.k0;
+        let share_bar = held_bar * inner + viscous_bar * field.c0;
+        field_bar.alpha += held_bar * share * hysteresis;
+        field_bar.c0 += viscous_bar * share;
+        // d share / d c1 = c0 / (c0 + c1)^2, d share / d c0 = -c1 / (c0 + c1)^2.
+        let inv_sq = field.inv_total * field.inv_total;
+        field_bar.c1 += share_bar * field.c0 * inv_sq;
+        field_bar.c0 -= share_bar * field.c1 * inv_sq;
+        (
+            held_bar * share * field.alpha,
+            -held_bar * share * self.k0,
+            held_bar * (share * self.k0 + self.k1),
+        )
+    }
+
+    /// The vector-Jacobian product of [`Self::advance`] (for `T = f64`, on the branches the
+    /// forward step took): given the adjoints of the hysteresis and the internal displacement
+    /// after the step, adds to `field_bar` the adjoints of c0, c1 and alpha, and returns those
+    /// of the hysteresis, the internal displacement, the stroke at the start and the stroke at
+    /// the end of the step.
+    #[allow(clippy::too_many_arguments)]
+    pub fn advance_vjp(
+        &self,
+        field: &MrField<f64>,
+        hysteresis: f64,
+        internal: f64,
+        stroke_start: f64,
+        stroke_end: f64,
+        dt: f64,
+        hysteresis_after_bar: f64,
+        internal_after_bar: f64,
+        field_bar: &mut MrField<f64>,
+    ) -> (f64, f64, f64, f64) {
+        let MrField { c0, c1, alpha, .. } = *field;
+        let (z, y) = (hysteresis, internal);
+        // The forward step, as in `advance`.
+        let travel = stroke_end - stroke_start;
+        let velocity = travel * (1.0 / dt);
+        let pull = c1 * velocity - alpha * z - (stroke_start - y) * self.k0;
+        let towards = z * pull >= 0.0;
+        let slope = if towards {
+            z * z * (-2.0 * self.gamma) + self.a
+        } else {
+            self.a
+        };
+        let denominator = (slope * alpha + self.k0) * (0.5 * dt) + c1 + c0;
+        let ds = pull * dt / denominator;
+        // y' = y + travel - ds, z' = H(z, ds).
+        let (mut z_bar, ds_from_z) = self.hysteresis_after_vjp(z, ds, hysteresis_after_bar);
+        let y_bar = internal_after_bar;
+        let mut travel_bar = internal_after_bar;
+        let ds_bar = ds_from_z - internal_after_bar;
+        // ds = pull dt / denominator.
+        let pull_bar = ds_bar * dt / denominator;
+        let denominator_bar = -ds_bar * ds / denominator;
+        // denominator = (slope alpha + k0) dt / 2 + c1 + c0.
+        let slope_bar = denominator_bar * alpha * (0.5 * dt);
+        field_bar.alpha += denominator_bar * slope * (0.5 * dt);
+        field_bar.c1 += denominator_bar;
+        field_bar.c0 += denominator_bar;
+        if towards {
+            z_bar += slope_bar * z * (-4.0 * self.gamma);
+        }
+        // pull = c1 v - alpha z - k0 (x0 - y), v = travel / dt.
+        field_bar.c1 += pull_bar * velocity;
+        field_bar.alpha -= pull_bar * z;
+        z_bar -= pull_bar * alpha;
+        travel_bar += pull_bar * c1 * (1.0 / dt);
+        let y_bar = y_bar + pull_bar * self.k0;
+        let start_bar = -pull_bar * self.k0 - travel_bar;
+        (z_bar, y_bar, start_bar, travel_bar)
+    }
+
+    /// The vector-Jacobian product of [`Self::hysteresis_after`] on the branches it takes:
+    /// given the adjoint of the z it returns, the adjoints of `z` and of `ds`.
+    fn hysteresis_after_vjp(&self, z: f64, ds: f64, after_bar: f64) -> (f64, f64) {
+        let saturation = self.saturation();
+        let rate = (2.0 * self.gamma * self.a).sqrt();
+        // The forward pass, as in `hysteresis_after`.
+        let negative = ds < 0.0;
+        let sign = if negative { -1.0 } else { 1.0 };
+        let w = sign * z;
+        let d = ds.abs();
+        let to_zero = (-w).max(0.0) * (1.0 / self.a);
+        let straight_is_d = d < to_zero;
+        let straight = if straight_is_d { d } else { to_zero };
+        let w1 = w + straight * self.a;
+        let rest = d - straight;
+        let unclamped = rest * rate < PADE_ONE;
+        let x = if unclamped { rest * rate } else { PADE_ONE };
+        let x2 = x * x;
+        let p = x * (((x2 + 378.0) * x2 + 17_325.0) * x2 + 135_135.0);
+        let q = ((x2 * 28.0 + 3_150.0) * x2 + 62_370.0) * x2 + 135_135.0;
+        let dp = ((7.0 * x2 + 1_890.0) * x2 + 51_975.0) * x2 + 135_135.0;
+        let dq = ((168.0 * x2 + 12_600.0) * x2 + 124_740.0) * x;
+        let r0 = w1 * (1.0 / saturation);
+        let numerator = r0 * q + p;
+        let denominator = r0 * p + q;
+        // Reverse: result = sign w2, w2 = r z_s, r = numerator / denominator.
+        let r_bar = sign * after_bar * saturation;
+        let inv_sq = 1.0 / (denominator * denominator);
+        let r0_bar = r_bar * (q * q - p * p) * inv_sq;
+        let x_bar = r_bar * ((r0 * dq + dp) * denominator - numerator * (r0 * dp + dq)) * inv_sq;
+        let rest_bar = if unclamped { x_bar * rate } else { 0.0 };
+        let w1_bar = r0_bar * (1.0 / saturation);
+        // rest = d - straight, w1 = w + straight A.
+        let mut d_bar = rest_bar;
+        let straight_bar = w1_bar * self.a - rest_bar;
+        let mut w_bar = w1_bar;
+        if straight_is_d {
+            d_bar += straight_bar;
+        } else if -w > 0.0 {
+            w_bar -= straight_bar * (1.0 / self.a);
+        }
+        // w = sign z, d = |ds|.
+        (sign * w_bar, sign * d_bar)
+    }
+
     /// The post-yield force (N) at voltage `u` (V) and stroke speed `speed` (m/s): with z
     /// saturated and the springs k0, k1 neglected, the force equation with y' substituted gives
     /// |F| = c1 / (c0 + c1) (alpha z_s + c0 |V_rel|).
@@ -519,6 +663,73 @@ mod tests {
                 "{c}: {delivered} vs {}",
                 c * peak
             );
+        }
+    }
+
+    /// The damper's step as one function of (voltage, z, y, stroke at start, stroke at end):
+    /// the force terms at the start and the state after.
+    fn step_outputs(damper: &MrDamper, inputs: &[f64; 5], dt: f64) -> [f64; 4] {
+        let [u, z, y, x0, x1] = *inputs;
+        let field = damper.field(u);
+        let (viscous, held) = damper.force_terms(&field, z, y, x0);
+        let (mut z, mut y) = (z, y);
+        damper.advance(&field, &mut z, &mut y, x0, x1, dt);
+        [viscous, held, z, y]
+    }
+
+    /// The VJPs of the force terms and of the step ([`MrDamper::force_terms_vjp`],
+    /// [`MrDamper::advance_vjp`], [`MrDamper::field_vjp`]) against central differences of
+    /// [`step_outputs`], every output on its own (each entry of the Jacobian), on every branch
+    /// of the step: loading towards saturation from near rest and from near saturation,
+    /// unloading along the straight line (within it, in -s and in +s, and past zero), the
+    /// Pade approximant clamped at 1 (a long step), and at zero voltage.
+    #[test]
+    fn the_vjps_match_central_differences_on_every_branch() {
+        let damper = MrDamper::spencer_1997(0.5).unwrap();
+        let zs = damper.saturation();
+        let dt = 1e-3;
+        // (u, z, y, x0, x1): strokes in m, a travel of 1e-4 m per ms is 0.1 m/s.
+        let cases: [[f64; 5]; 10] = [
+            [1.2, 1e-3 * zs, 0.0, 0.0, 1e-5],
+            [1.2, 0.5 * zs, 0.002, 0.002, 0.00205],
+            [0.7, 0.9 * zs, 0.010, 0.011, 0.0111],
+            [2.0, 0.8 * zs, 0.003, 0.003, 0.00299],
+            [2.0, 0.8 * zs, 0.003, 0.003, 0.0025],
+            [0.3, -0.4 * zs, -0.001, -0.0012, -0.0014],
+            [1.0, 0.2 * zs, 0.0, 0.0, 0.004],
+            [0.0, -0.6 * zs, 0.004, 0.0042, 0.0043],
+            [1.0, 0.8 * zs, 0.003, 0.003, 0.002995],
+            [1.0, -0.5 * zs, 0.0, 0.0, 2e-6],
+        ];
+        let scales = [1.0, zs, 0.01, 0.01, 0.01];
+        for (inputs, output) in cases.iter().flat_map(|c| (0..4).map(move |j| (*c, j))) {
+            let weights: [f64; 4] = std::array::from_fn(|j| if j == output { 1.0 } else { 0.0 });
+            let outputs = |x: &[f64; 5]| step_outputs(&damper, x, dt);
+            let [u, z, y, x0, x1] = inputs;
+            let field = damper.field(u);
+            let (z_after, y_after) = (weights[2], weights[3]);
+            let mut field_bar = MrField::zero();
+            let (za, ya, sa, ea) =
+                damper.advance_vjp(&field, z, y, x0, x1, dt, z_after, y_after, &mut field_bar);
+            let (zf, yf, sf) =
+                damper.force_terms_vjp(&field, z, y, x0, weights[0], weights[1], &mut field_bar);
+            let exact = [damper.field_vjp(&field_bar), za + zf, ya + yf, sa + sf, ea];
+            for (k, scale) in scales.iter().enumerate() {
+                let h = 1e-7 * scale;
+                let (mut plus, mut minus) = (inputs, inputs);
+                plus[k] += h;
+                minus[k] -= h;
+                let (op, om) = (outputs(&plus), outputs(&minus));
+                let fd: f64 = (0..4)
+                    .map(|j| weights[j] * (op[j] - om[j]) / (2.0 * h))
+                    .sum();
+                let tolerance = 1e-5 * (fd.abs() + exact[k].abs()) + 1e-9;
+                assert!(
+                    (fd - exact[k]).abs() <= tolerance,
+                    "{inputs:?} output {output} input {k}: central differences {fd}, VJP {}",
+                    exact[k]
+                );
+            }
         }
     }
 
