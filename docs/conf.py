@@ -33,6 +33,7 @@ REPORTS = {
     "index": "baselines/README.md",
     "half": "baselines/results/report.md",
     "full": "baselines/results/full_car/report.md",
+    "realistic": "baselines/results/realistic/report.md",
     "held-out": "baselines/results/held_out/report.md",
     "preview": "baselines/results/preview/preview.md",
     "throughput": "baselines/results/throughput.md",

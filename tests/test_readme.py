@@ -47,7 +47,7 @@ def test_the_readme_results_table_and_the_leaderboards_are_generated_from_the_re
         passive_in_top = any(r["policy"] == "passive" for r in board["rows"][: leaderboard.README_TOP])
         assert len(mine) == leaderboard.README_TOP + (1 if passive_in_top else 2)
         assert f"`{board['rows'][0]['policy']}`" in mine[0]
-        assert (board["bound"] is None) == (tracks.get(name).no_bound_reason is not None)
+        assert board["bound"] is not None, f"the {name} track's report has no clairvoyant bound"
 
 
 @pytest.mark.parametrize("index", range(len(BLOCKS)), ids=[name for name, _ in BLOCKS])

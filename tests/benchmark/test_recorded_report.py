@@ -58,14 +58,23 @@ def test_the_full_cars_held_out_suite_reproduces_its_recorded_tables(tmp_path):
         assert (tmp_path / name).read_text() == (RECORDED / "full_car" / "held_out" / name).read_text(), name
 
 
-def test_the_realistic_track_reproduces_its_recorded_tables(tmp_path):
+def test_the_realistic_track_reproduces_its_recorded_tables(tmp_path, monkeypatch):
     """``python -m suspension_gym.benchmark --track realistic --out baselines/results/realistic``
-    (no bound on this track) and its held-out suite (``--held-out --no-plots --out
-    baselines/results/realistic/held_out``)."""
-    for extra, directory in (([], RECORDED / "realistic"), (["--held-out"], RECORDED / "realistic" / "held_out")):
+    (the bounds through the MR damper looked up in the recorded cache) and its held-out suite
+    (``--held-out --no-bound --no-plots --out baselines/results/realistic/held_out``)."""
+
+    def not_recorded(*args, **kwargs):
+        raise AssertionError("a bound missing from the recorded cache: regenerate the report")
+
+    monkeypatch.setattr(bound, "optimise_episode", not_recorded)
+    tables = ("summary.csv", "episodes.csv", "suite.json", "leaderboard.md")
+    for extra, directory, names in (
+        ([], RECORDED / "realistic", (*tables, "gap_closed.csv", "bounds.csv", "frontier.csv")),
+        (["--held-out", "--no-bound"], RECORDED / "realistic" / "held_out", tables),
+    ):
         out = tmp_path / directory.name
         assert benchmark.main(["--track", "realistic", *extra, "--out", str(out), "--no-plots"]) == 0
-        for name in ("summary.csv", "episodes.csv", "suite.json", "leaderboard.md"):
+        for name in names:
             assert (out / name).read_text() == (directory / name).read_text(), (directory, name)
 
 

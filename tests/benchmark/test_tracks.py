@@ -4,6 +4,7 @@ track's own tuned gains, and what each track refuses."""
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -68,7 +69,10 @@ def test_the_benchmark_runs_a_track_and_says_what_it_leaves_out(tmp_path):
     out = tmp_path / "realistic"
     result = run("suspension_gym.benchmark", "--track", "realistic", "--quick", "--no-plots", "--out", str(out), cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "no clairvoyant bound on the realistic track" in result.stderr
+    # The bound through the MR damper, on the drawn cars: every policy has its gap closed.
+    with open(out / "gap_closed.csv", newline="") as f:
+        closed = {row["policy"]: row for row in csv.DictReader(f)}
+    assert {"passive", "clipped_lqg:tuned", "agent:cmaes_residual_lqg_realistic_seed1"} <= set(closed)
     assert "no robustness section on the realistic track" in result.stderr
     assert "including agent 'cmaes_residual_lqg_realistic_seed1'" in result.stderr
     suite = json.loads((out / "suite.json").read_text())
@@ -187,7 +191,6 @@ def test_a_track_keeps_its_observation_and_its_keywords(tmp_path, capsys):
 def test_what_the_realistic_sensors_hide_is_worth_two_percent_to_the_lq_law():
     """The docs' headroom figure: the tuned clipped LQR with the exact, undelayed state on the
     realistic track's car (MR damper, payloads) against the track's recorded clipped LQG."""
-    import csv
     import pathlib
 
     root = pathlib.Path(__file__).resolve().parents[2]

@@ -286,9 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     out = pathlib.Path(args.out)
     evaluations = args.evaluations_cache if args.evaluations_cache is not None else out / "evaluations"
     results = run_suite(policies, suite, progress=lambda m: print(m, file=sys.stderr), cache=evaluations)
-    if not args.no_bound and track is not None and track.no_bound_reason:
-        print(f"benchmark: no clairvoyant bound on the {track.name} track: {track.no_bound_reason}", file=sys.stderr)
-    elif not args.no_bound:
+    if not args.no_bound:
         cache = args.bounds_cache if args.bounds_cache is not None else out / "bounds"
         print(f"benchmark: clairvoyant bounds (cached in {cache}, looked up in the recorded ones first)", file=sys.stderr)
         compute_bounds(results, cache, shipped_bounds_dirs(), progress=lambda m: print(m, file=sys.stderr))

@@ -143,9 +143,7 @@ def leaderboards(root: pathlib.Path) -> str:
             out += [f"Not recorded yet (`python -m suspension_gym.benchmark --track {name} --out {track.recorded}`).", ""]
             continue
         if board["bound"] is None:
-            bound = (
-                f"No clairvoyant bound: {track.no_bound_reason}." if track.no_bound_reason else "No clairvoyant bound recorded."
-            )
+            bound = "No clairvoyant bound recorded."
         else:
             bound = f"The clairvoyant bound's mean return: {board['bound']:.1f}."
         out += [f"{track.suite.describe()}. {bound} Recorded in `{track.recorded}/report.md`.", ""]

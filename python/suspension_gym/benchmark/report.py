@@ -185,8 +185,9 @@ def bound_section(results: dict[str, Any]) -> list[str]:
         "## The clairvoyant optimum (the bound)",
         "",
         "For every episode (an environment configuration and a seed: the road is known in advance) the damping "
-        "sequence per control step and damper within [c_min, c_max] that maximises the episode's return under "
-        "exactly the environment's dynamics and reward, found by SciPy's L-BFGS-B on the exact gradient (the "
+        "sequence per control step and damper within its range ([c_min, c_max]; the MR damper's voltage) that "
+        "maximises the episode's return under exactly the environment's dynamics and reward, found by SciPy's "
+        "L-BFGS-B on the exact gradient (the "
         "discrete adjoint of the engine's step, env-core `env/adjoint.rs`), multi-started from the actions of every "
         f"policy of this run; the {bound.N_OPTIMISED_STARTS - 1} best starts and the passive car are optimised "
         f"({bound.LBFGSB_OPTIONS['maxiter']} iterations at most each) and the best result (or start) is kept. It "

@@ -43,8 +43,6 @@ class Track:
     agent_names: tuple[str, ...] = ()
     #: The observation modes a policy may use on it (None: any).
     observation_modes: tuple[str, ...] | None = None
-    #: Why the clairvoyant bound does not cover the track (None: it does).
-    no_bound_reason: str | None = None
     #: Whether the benchmark's robustness section (variants of the ideal car) applies.
     robustness: bool = False
     #: Whether its laws have gains of their own, tuned in its environment (an entry of the
@@ -137,7 +135,6 @@ _TRACKS = (
         tuple(f"cmaes_residual_lqg_realistic_seed{k}" for k in (1, 2, 3)),
         observation_modes=("sensors",),
         own_gains=True,
-        no_bound_reason="the clairvoyant bound differentiates the linear and asymmetric dampers, not the MR damper's hysteresis",
     ),
     Track(
         "preview",
