@@ -60,8 +60,11 @@ install-rllib: wheel $(RLLIB_VENV)/bin/python ## .venv-rllib with the rllib extr
 	$(UV_INSTALL) $(RLLIB_VENV)/bin/python -r requirements/rllib.txt
 	$(UV_INSTALL) $(RLLIB_VENV)/bin/python --no-deps --reinstall $(WHEEL_DIR)/*.whl
 
+# --lib: env-core's tests are its unit tests (it has no doctests, and the harness binary has no
+# tests), so cargo compiles the crate once for them, not a second time as a library for
+# doctests; the throughput harness reuses the wheel's build (benches/throughput.py).
 rust-test: ## cargo test of env-core
-	cargo test --profile $(CARGO_PROFILE) -p env-core
+	cargo test --profile $(CARGO_PROFILE) -p env-core --lib
 
 # rustfmt and clippy (warnings are errors) over both crates; ruff (pyproject.toml's [tool.ruff])
 # and its formatter; mypy over the package ([tool.mypy]) and stubtest of the hand-kept stub

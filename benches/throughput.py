@@ -236,7 +236,9 @@ def throughput_binary() -> pathlib.Path:
     """The engine's throughput harness (``env-core/src/bin/throughput.rs``), built with cargo
     in the repository checkout (:func:`repository_root`; the harness is not part of the wheel),
     with the cargo profile ``SUSPENSION_GYM_CARGO_PROFILE`` (default ``release``, what measures;
-    ``make test`` builds with ``ci``)."""
+    ``make test`` builds with ``ci``). The extension's crate is selected too, so that cargo
+    resolves the dependencies' features as for the wheel and reuses the wheel's build of
+    env-core (``make wheel``): only the harness itself is compiled."""
     root = repository_root()
     if root is None:
         raise RuntimeError(
@@ -244,7 +246,19 @@ def throughput_binary() -> pathlib.Path:
             "run from the checkout or one of its directories"
         )
     profile = os.environ.get("SUSPENSION_GYM_CARGO_PROFILE", "release")
-    build = ["cargo", "build", "--profile", profile, "--quiet", "-p", "env-core", "--bin", "throughput"]
+    build = [
+        "cargo",
+        "build",
+        "--profile",
+        profile,
+        "--quiet",
+        "-p",
+        "env-core",
+        "-p",
+        "suspension-gym-python",
+        "--bin",
+        "throughput",
+    ]
     subprocess.run(build, cwd=root, check=True)
     return pathlib.Path(os.environ.get("CARGO_TARGET_DIR", root / "target")) / profile / "throughput"
 
