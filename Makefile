@@ -13,6 +13,14 @@ JOBS ?= 2
 # (Cargo.toml: the same numbers, half the compile time).
 CARGO_PROFILE ?= release
 test: CARGO_PROFILE = ci
+# The recorded reports (baselines/results) are reproduced bit for bit on the BLAS kernel they
+# were made on: the clipped LQR's and LQG's designs are solved with scipy, whose OpenBLAS picks
+# its kernels by CPU, and the full car's filter gain moves by 1.7e-6 relative between the
+# Haswell kernel (AMD Zen, and Intel without AVX-512) and the SkylakeX one (Intel with AVX-512).
+# Every x86-64 CPU with AVX2 runs the Haswell kernel. env-core's own designs
+# (env_core::design: the same number on every CPU) are to replace this, with the reports
+# regenerated.
+export OPENBLAS_CORETYPE ?= Haswell
 
 BIN := $(VENV)/bin
 UV := $(TOOLS)/bin/uv
