@@ -25,6 +25,7 @@ mod serial;
 mod simulate;
 pub mod vehicle;
 
+pub use control::design;
 pub use control::lqg::{ClippedLqg, SensorModel, sensor_model_of, sensor_names};
 pub use control::lqr::{
     ClippedLqr, ClippedPreviewLqr, linear_model, linear_model_of, output_names,

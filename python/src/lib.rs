@@ -36,6 +36,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(roads::class_gd_n0, m)?)?;
     m.add_function(wrap_pyfunction!(lqr::linear_model, m)?)?;
     m.add_function(wrap_pyfunction!(lqg::sensor_model, m)?)?;
+    m.add_function(wrap_pyfunction!(lqr::lqr_design, m)?)?;
+    m.add_function(wrap_pyfunction!(lqg::kalman_gain, m)?)?;
     m.add_function(wrap_pyfunction!(facts::default_reward_weights, m)?)?;
     m.add_function(wrap_pyfunction!(facts::vehicle_params, m)?)?;
     m.add_function(wrap_pyfunction!(facts::model_shapes, m)?)?;

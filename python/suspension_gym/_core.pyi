@@ -7,6 +7,7 @@ Kept by hand, documented, and checked against the compiled module by ``mypy.stub
 Units are SI throughout.
 """
 
+from collections.abc import Sequence
 from typing import Any, final
 
 import numpy as np
@@ -27,6 +28,8 @@ __all__ = [
     "class_gd_n0",
     "linear_model",
     "sensor_model",
+    "lqr_design",
+    "kalman_gain",
     "default_reward_weights",
     "vehicle_params",
     "model_shapes",
@@ -385,6 +388,32 @@ def sensor_model(model: str, params: dict[str, float] | None = None) -> dict[str
     LQG's filter is designed on: ``{"a", "b", "g", "c", "d", "h", "e": arrays,
     "sensor_names": list}`` with dx/dt = A x + B u + G r, sensors y = C x + D u + H r and the
     static equilibrium x_eq = E r (u: actuator force per suspension, r: road height per tyre)."""
+
+def lqr_design(
+    model: str,
+    output_weights: Sequence[float],
+    force_weight: float,
+    params: dict[str, float] | None = None,
+    travel_limit: float = 0.1,
+    speed: float = 1.0,
+    preview_spacing: float = 0.25,
+    preview_samples: int = 0,
+    lags: Sequence[float] | None = None,
+    tracks: Sequence[int] | None = None,
+) -> dict[str, _F64]:
+    """The clipped (preview) LQR's design, the same number on every CPU: ``{"gain", "p", "r",
+    "preview_gain"}`` for the cost outputs' weights (``linear_model``'s output order)."""
+
+def kalman_gain(
+    model: str,
+    sensors: Sequence[int],
+    sensor_sigma: Sequence[float],
+    intensity: float,
+    control_dt: float,
+    params: dict[str, float] | None = None,
+) -> _F64:
+    """The clipped LQG's steady-state filter gain (states x sensors), the same number on every
+    CPU; the columns of the sensors not in ``sensors`` are zero."""
 
 def default_reward_weights(model: str) -> dict[str, float]:
     """The default reward weights of a model."""

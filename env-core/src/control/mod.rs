@@ -6,6 +6,7 @@
 //! tests. Sign conventions: the stroke velocity `V_rel` is positive in extension, the damper
 //! force `F_d = c * V_rel` pushes body and wheel apart, so the force on the body is `-F_d`.
 
+pub mod design;
 mod laws;
 pub mod lqg;
 pub mod lqr;

@@ -207,7 +207,10 @@ def portable(matrix: np.ndarray, digits: int = DESIGN_DIGITS) -> np.ndarray:
     the machine (OpenBLAS picks its kernels by CPU), whose results differ in the last bits from one
     CPU to another; rounded, a design is the same number everywhere (but for a value within that
     difference of a rounding boundary), and so are the episodes and recorded reports made with it.
-    A design computed in env-core with a fixed order of operations would need no rounding."""
+    Not so for the full car's filter between OpenBLAS' Haswell and SkylakeX kernels (1.7e-6
+    relative): ``make test`` pins the Haswell kernel. The Rust core's designs
+    (``_core.lqr_design``, ``_core.kalman_gain``: a fixed order of operations, the same number on
+    every CPU) need no rounding; using them here means regenerating the recorded reports."""
     flat = [float(f"{v:.{digits}g}") for v in np.asarray(matrix, dtype=np.float64).ravel()]
     return np.asarray(flat, dtype=np.float64).reshape(np.shape(matrix))
 
