@@ -1003,8 +1003,10 @@ def test_non_loopback_bind_needs_a_token_or_insecure(capsys):
 
 
 def test_command_line_server_serves_and_stops(tmp_path):
+    # -X faulthandler: a server that does not stop is made to dump every thread's stack (SIGABRT)
+    # into the failure (it did not stop within 20 s once, in a whole suite's run, and never alone).
     process = subprocess.Popen(
-        [sys.executable, "-m", "suspension_gym.serve", "--port", "0", "--max-worlds", "3"],
+        [sys.executable, "-X", "faulthandler", "-m", "suspension_gym.serve", "--port", "0", "--max-worlds", "3"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -1022,7 +1024,13 @@ def test_command_line_server_serves_and_stops(tmp_path):
         near.close()
     finally:
         process.send_signal(signal.SIGTERM)
-        assert process.wait(timeout=20) == 0
+        try:
+            code = process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            process.send_signal(signal.SIGABRT)
+            stacks = process.communicate(timeout=20)[1]
+            pytest.fail(f"the server did not stop within 20 s of SIGTERM; its threads:\n{stacks}")
+        assert code == 0
 
 
 # ---------------------------------------------------------------------------------------------
