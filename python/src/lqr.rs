@@ -63,12 +63,6 @@ pub fn lqr_design<'py>(
     let wheels = b.ncols();
     let lags = lags.unwrap_or_else(|| vec![0.0; wheels]);
     let tracks = tracks.unwrap_or_else(|| vec![0; wheels]);
-    if lags.len() != wheels || tracks.len() != wheels {
-        return Err(value_error(env_core::Error::invalid(
-            "lags",
-            format!("`lags` and `tracks` need one entry per wheel ({wheels})"),
-        )));
-    }
     let road_input = -env_core::sensor_model_of(&params).map_err(value_error)?.e;
     let preview = design::preview_gain(
         &a,

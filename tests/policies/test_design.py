@@ -126,6 +126,8 @@ def test_an_invalid_design_is_refused_by_name():
         _core.lqr_design("half", _riccati_weights("half"), 0.0)
     with pytest.raises(ValueError, match="weights"):
         _core.lqr_design("half", [1.0], 1e-6)
+    with pytest.raises(ValueError, match="lags"):
+        _core.lqr_design("half", _riccati_weights("half"), 1e-6, preview_samples=2, lags=[0.0], tracks=[0])
     with pytest.raises(ValueError, match="sensors"):
         _core.kalman_gain("half", [99], [1.0], 1.0, 0.01)
     with pytest.raises(ValueError, match="measurement_noise_scale"):

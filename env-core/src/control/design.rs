@@ -180,8 +180,9 @@ pub fn care(a: &Matrix, b: &Matrix, q: &Matrix, r: &Matrix, s: &Matrix) -> Resul
     let n = a.nrows();
     // Without the cross term: A - B R^-1 S', Q - S R^-1 S', G = B R^-1 B'.
     let r_lu = Lu::new("force_weight", r)?;
-    let a_bar = a - product(b, &r_lu.solve(&s.transpose()));
-    let q_bar = symmetric_part(&(q - product(s, &r_lu.solve(&s.transpose()))));
+    let r_inverse_s = r_lu.solve(&s.transpose());
+    let a_bar = a - product(b, &r_inverse_s);
+    let q_bar = symmetric_part(&(q - product(s, &r_inverse_s)));
     let g = symmetric_part(&product(b, &r_lu.solve(&b.transpose())));
     // The Hamiltonian [[A, -G], [-Q, -A']]; its sign function W has (W + I) [I; P] = 0.
     let mut z = Matrix::zeros(2 * n, 2 * n);
@@ -343,10 +344,11 @@ pub fn lqr_design(
         ));
     }
     let qy = Matrix::from_diagonal(&nalgebra::DVector::from_column_slice(output_weights));
-    let q = product(&product(&c.transpose(), &qy), c);
+    let c_qy = product(&c.transpose(), &qy);
+    let q = product(&c_qy, c);
     let force_cost = product(&product(&d.transpose(), &qy), d)
         + Matrix::identity(b.ncols(), b.ncols()) * force_weight;
-    let cross = product(&product(&c.transpose(), &qy), d);
+    let cross = product(&c_qy, d);
     let riccati = care(a, b, &q, &force_cost, &cross)?;
     let gain = solve(
         "force_weight",
@@ -380,6 +382,12 @@ pub fn preview_gain(
     crate::error::require_positive("speed", speed)?;
     crate::error::require_positive("preview_spacing", spacing)?;
     let wheels = b.ncols();
+    if lags.len() != wheels || tracks.len() != wheels {
+        return Err(Error::invalid(
+            "lags",
+            format!("`lags` and `tracks` need one entry per wheel ({wheels})"),
+        ));
+    }
     let n_tracks = tracks.iter().max().map_or(1, |t| t + 1);
     let mut gain = Matrix::zeros(wheels, n_tracks * samples);
     if samples == 0 {
