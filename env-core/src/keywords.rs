@@ -285,7 +285,24 @@ pub const INTERFACE_KEYWORDS: &[Keyword] = &[
     keyword(
         "normalize_actions",
         "False",
-        "actions in [-1, 1] mapped linearly onto [c_min, c_max] (else N*s/m)",
+        "actions in [-1, 1]: mapped linearly onto the command's range (else its unit), or with \
+         action_mode=\"force\" onto forces through force_scale",
+    ),
+    keyword(
+        "action_mode",
+        "\"damping\"",
+        "\"damping\" (the command: N*s/m, or the MR damper's V) or \"force\" (the damper force \
+         demanded beyond the passive damper's c_sky V_rel, N, positive in extension: the damper \
+         acts with (c_sky V_rel + F) / V_rel within [c_min, c_max] where that dissipates, else \
+         c_min, V_rel the stroke velocity the observation showed; 0 acts with c_sky, the linear \
+         damper's passive law, and every command stays reachable, so the best policy is the same \
+         task's)",
+    ),
+    keyword(
+        "force_scale",
+        "1000",
+        "action_mode=\"force\" with normalize_actions: the action a in [-1, 1] demands \
+         F = force_scale * atanh(a) (N); +-1: as hard as the damper goes",
     ),
     keyword(
         "observation_mode",

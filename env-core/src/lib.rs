@@ -33,14 +33,15 @@ pub use control::lqr::{
 pub use control::policy::{ObservationPolicy, PolicyLaw, PolicySetup, gain_names, law_constants};
 pub use control::{
     Controller, DamperConstants, DamperSignals, LAWS, Law, LawFamily, LawKind, LawNeeds,
-    LawParameter, LawSpec, law_spec,
+    LawParameter, LawSpec, dissipative_coefficient, law_spec,
 };
 pub use env::roofline::PhaseCount;
 pub use env::{
-    AnyEngine, AutoresetMode, COUNT_INFO, ClairvoyantEpisode, Engine, EngineBuffers, EntryKind,
-    EnvConfig, EnvEngine, EnvSettings, ForwardResult, LANES, NON_FINITE_PENALTY, ObservationEntry,
-    ObservationLayout, ObservationMode, PreviewMpc, PreviewSight, RewardWeights, RoadChoice,
-    RowWidths, SENSOR_SIGNALS, Seeds, StepBuffers, TRACE_FIELDS, TRACE_WHEEL_FIELDS, new_engine,
+    ActionMode, AnyEngine, AutoresetMode, COUNT_INFO, ClairvoyantEpisode, DEFAULT_FORCE_SCALE,
+    Engine, EngineBuffers, EntryKind, EnvConfig, EnvEngine, EnvSettings, ForwardResult, LANES,
+    NON_FINITE_PENALTY, ObservationEntry, ObservationLayout, ObservationMode, PreviewMpc,
+    PreviewSight, RewardWeights, RoadChoice, RowWidths, SENSOR_SIGNALS, Seeds, StepBuffers,
+    TRACE_FIELDS, TRACE_WHEEL_FIELDS, new_engine,
 };
 pub use error::{Error, ErrorKind, Result};
 pub use integrate::{StageTime, rk4_step};

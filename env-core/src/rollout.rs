@@ -3,7 +3,7 @@
 //! control step. Above both the engine ([`crate::env`]) and the policies ([`crate::control`]).
 
 use crate::control::policy::ObservationPolicy;
-use crate::env::{EngineBuffers, EnvEngine};
+use crate::env::{ActionMode, EngineBuffers, EnvEngine};
 use crate::error::{Error, Result};
 
 /// What [`run_episodes`] measured, one entry per sub-environment (row).
@@ -61,6 +61,13 @@ pub fn run_episodes(
                 dampers,
                 units(config.normalize_actions)
             ),
+        ));
+    }
+    if config.action_mode != ActionMode::Damping {
+        return Err(Error::invalid(
+            "policy",
+            "commands the damping, and the environment takes forces (action_mode=\"force\"): \
+             make the environment with action_mode=\"damping\"",
         ));
     }
     if obs.len() != n * config.obs_dim() {

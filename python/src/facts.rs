@@ -7,8 +7,8 @@ use pyo3::types::PyDict;
 
 use env_core::vehicle::MODELS;
 use env_core::{
-    AutoresetMode, EnvConfig, EnvKind, LAWS, LawFamily, LawNeeds, ModelKind, ObservationMode,
-    RewardWeights, VehicleParams,
+    ActionMode, AutoresetMode, EnvConfig, EnvKind, LAWS, LawFamily, LawNeeds, ModelKind,
+    ObservationMode, RewardWeights, VehicleParams,
 };
 
 use crate::convert::{model_kind, params_from, value_error};
@@ -119,8 +119,12 @@ pub struct EnvFacts {
     pub command_min: Vec<f64>,
     /// The highest command per damper: c_max (N*s/m), or the MR damper's highest voltage (V).
     pub command_max: Vec<f64>,
-    /// Whether actions are in [-1, 1] (else the command's unit).
+    /// Whether actions are in [-1, 1] (else the command's unit, or N in the force mode).
     pub normalize_actions: bool,
+    /// "damping" (the action is the command) or "force" (the damper force demanded).
+    pub action_mode: &'static str,
+    /// The force mode's `force_scale` (N); None in the damping mode.
+    pub force_scale: Option<f64>,
     /// "next_step", "same_step" or "disabled".
     pub autoreset_mode: &'static str,
     /// Control steps per episode.
@@ -181,6 +185,11 @@ impl EnvFacts {
                 .map(|w| config.options.command_range(p, w).1)
                 .collect(),
             normalize_actions: config.normalize_actions,
+            action_mode: config.action_mode.name(),
+            force_scale: match config.action_mode {
+                ActionMode::Force { scale } => Some(scale),
+                ActionMode::Damping => None,
+            },
             autoreset_mode: match config.autoreset {
                 AutoresetMode::NextStep => "next_step",
                 AutoresetMode::SameStep => "same_step",

@@ -106,7 +106,13 @@ class EnvFacts:
         """Highest damping coefficient per damper (N*s/m), front first."""
     @property
     def normalize_actions(self) -> bool:
-        """Whether actions are in [-1, 1] (else N*s/m)."""
+        """Whether actions are in [-1, 1] (else the command's unit, or N in the force mode)."""
+    @property
+    def action_mode(self) -> str:
+        """``"damping"`` (the action is the command) or ``"force"`` (the damper force demanded)."""
+    @property
+    def force_scale(self) -> float | None:
+        """The force mode's ``force_scale`` (N); None in the damping mode."""
     @property
     def autoreset_mode(self) -> str:
         """``"next_step"``, ``"same_step"`` or ``"disabled"``."""

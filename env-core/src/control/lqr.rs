@@ -7,7 +7,7 @@
 
 use nalgebra::DMatrix;
 
-use super::{DamperConstants, STROKE_VELOCITY_EPSILON};
+use super::{DamperConstants, dissipative_coefficient};
 use crate::error::{Error, Result};
 use crate::vehicle::{
     BodyMotion, DamperModel, ModelKind, ModelOptions, ModelVisitor, Vehicle, VehicleParams,
@@ -169,13 +169,8 @@ impl ClippedLqr {
                 .map(|j| row[j] * (state[j] - equilibrium[j]))
                 .sum::<f64>()
                 - feedforward[w];
-            let v = kin.stroke_velocity[w];
             let k = &constants[w];
-            if force * v > 0.0 && v.abs() > STROKE_VELOCITY_EPSILON {
-                (force / v).clamp(k.c_min, k.c_max)
-            } else {
-                k.c_min
-            }
+            dissipative_coefficient(force, kin.stroke_velocity[w], k.c_min, k.c_max)
         })
     }
 }

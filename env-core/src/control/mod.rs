@@ -64,6 +64,19 @@ impl DamperConstants {
 /// instead of dividing by it.
 pub const STROKE_VELOCITY_EPSILON: f64 = 1e-6;
 
+/// The coefficient (N*s/m) within [c_min, c_max] that makes the damper exert the force `force`
+/// (N, as F_d = c V_rel) at stroke velocity `stroke_velocity` (m/s) where a damper can, the
+/// clipping of every force-demanding semi-active law (Karnopp et al. 1974; the clipped LQR):
+/// `force / V_rel` clipped where the force dissipates (`force * V_rel > 0`), else c_min (also
+/// where |V_rel| <= [`STROKE_VELOCITY_EPSILON`]).
+pub fn dissipative_coefficient(force: f64, stroke_velocity: f64, c_min: f64, c_max: f64) -> f64 {
+    if force * stroke_velocity > 0.0 && stroke_velocity.abs() > STROKE_VELOCITY_EPSILON {
+        (force / stroke_velocity).clamp(c_min, c_max)
+    } else {
+        c_min
+    }
+}
+
 /// A controller of every damper of a vehicle.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Controller {

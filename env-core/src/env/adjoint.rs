@@ -52,7 +52,7 @@
 
 use super::buffers::EngineBuffers;
 use super::engine::{EnvEngine, Seeds};
-use super::spec::{EnvConfig, NON_FINITE_PENALTY, RewardWeights};
+use super::spec::{ActionMode, EnvConfig, NON_FINITE_PENALTY, RewardWeights};
 use super::{Engine, L};
 use crate::error::{Error, Result};
 use crate::integrate::{StageTime, rk4_step};
@@ -331,6 +331,13 @@ pub struct ForwardResult {
 
 impl<const W: usize, const S: usize> Episode<W, S> {
     pub(super) fn new(config: EnvConfig, seed: u64) -> Result<Self> {
+        if config.action_mode != ActionMode::Damping {
+            return Err(Error::invalid(
+                "action_mode",
+                "the clairvoyant episode and the preview MPC plan the damping commands: give action_mode=\"damping\" \
+                 (the force mode is the same task, with the same bound)",
+            ));
+        }
         let steps = config.episode_steps;
         let substeps = config.substeps;
         if steps.saturating_mul(substeps) > MAX_TAPE_PHYSICS_STEPS {

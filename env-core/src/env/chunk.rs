@@ -11,8 +11,9 @@ use super::layout::ObservationMode;
 use super::sensors;
 use super::shared::Shared;
 use super::slot::Slot;
-use super::spec::{AutoresetMode, NON_FINITE_PENALTY, RewardWeights};
+use super::spec::{ActionMode, AutoresetMode, NON_FINITE_PENALTY, RewardWeights};
 use super::{L, LANES};
+use crate::control::{STROKE_VELOCITY_EPSILON, dissipative_coefficient};
 use crate::integrate::{StageTime, rk4_advance};
 use crate::metrics::Accumulator;
 use crate::real::Real;
@@ -27,6 +28,9 @@ pub(super) struct Chunk<const W: usize, const S: usize> {
     /// The damping command in effect after the lag, per damper: the coefficient (N*s/m), or
     /// the MR damper's voltage (V).
     pub(super) coefficient: [L; W],
+    /// Each damper's stroke velocity (m/s) in the lane's last observation, as the agent saw it
+    /// (what `action_mode="force"` divides by; unused in the damping mode).
+    pub(super) observed_stroke_velocity: [L; W],
     /// The MR damper's hysteretic state (unused by the other dampers).
     pub(super) mr: MrState<L, W>,
     /// Each lane's vehicle: the configuration's, or with `param_ranges` the one drawn for the
@@ -253,6 +257,18 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 self.slots[lane]
                     .sensors
                     .measure_alone(&shared.sensing, row, true);
+                self.note_stroke_velocities(shared, lane, row);
+            }
+        }
+    }
+
+    /// Keep the stroke velocities of `lane`'s observation `row` (the force mode divides by them).
+    #[inline(always)]
+    fn note_stroke_velocities(&mut self, shared: &Shared<W, S>, lane: usize, row: &[f32]) {
+        if let Some(force) = &shared.force_action {
+            for w in 0..W {
+                let v = row[force.stroke_velocity_index[w]] as f64;
+                self.observed_stroke_velocity[w].set_lane(lane, v);
             }
         }
     }
@@ -426,8 +442,21 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         for lane in 0..active {
             for w in 0..W {
                 let a = actions[lane * W + w] as f64;
-                let (lo, hi) = (shared.damper.c_min[w], shared.damper.c_max[w]);
-                let c = if config.normalize_actions {
+                let c = if let Some(force) = &shared.force_action {
+                    let v = self.observed_stroke_velocity[w].0[lane];
+                    let demanded = force.reference[w] * v
+                        + ActionMode::demanded_force(force.scale, config.normalize_actions, a);
+                    // Where the damper barely moves (the first step from rest) no force tells a
+                    // coefficient: the passive one is held, so that the zero action is the
+                    // passive damper throughout.
+                    let coefficient = if v.abs() <= STROKE_VELOCITY_EPSILON {
+                        force.reference[w]
+                    } else {
+                        dissipative_coefficient(demanded, v, force.c_min[w], force.c_max[w])
+                    };
+                    shared.car.command_for(coefficient, v)
+                } else if config.normalize_actions {
+                    let (lo, hi) = (shared.damper.c_min[w], shared.damper.c_max[w]);
                     lo + (a + 1.0) * 0.5 * (hi - lo)
                 } else {
                     a
@@ -616,6 +645,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 .measure(&shared.sensing, row, false, |j| {
                     self.noise[j * LANES + lane]
                 });
+            self.note_stroke_velocities(shared, lane, row);
             if done {
                 self.write_info(shared, lane, &mut info[lane * n_info..(lane + 1) * n_info]);
                 info_mask[lane] = true;

@@ -4,9 +4,9 @@
 use super::buffers::{RowWidths, StepBuffers};
 use super::chunk::{Chunk, ChunkIo, Trace};
 use super::parallel::{SpinPool, run_parts, with_scratch};
-use super::shared::Shared;
+use super::shared::{ForceAction, Shared};
 use super::slot::Slot;
-use super::spec::{AutoresetMode, EnvConfig, RoadChoice};
+use super::spec::{ActionMode, AutoresetMode, EnvConfig, RoadChoice};
 use super::{L, LANES};
 use crate::error::{Error, Result};
 use crate::metrics::{Accumulator, MetricConstants, WkFilter};
@@ -76,8 +76,30 @@ impl<const W: usize, const S: usize> Engine<W, S> {
         };
         let travel = config.options.travel_limit;
         let sensing = super::sensors::Sensing::new(&config.sensors, &config.observation_layout())?;
+        let force_action = match config.action_mode {
+            ActionMode::Damping => None,
+            ActionMode::Force { scale } => {
+                let layout = config.observation_layout();
+                let shape = config.params.model.shape();
+                Some(ForceAction {
+                    scale,
+                    c_min: std::array::from_fn(|w| config.params.axle_of_wheel(w).c_min),
+                    c_max: std::array::from_fn(|w| config.params.axle_of_wheel(w).c_max),
+                    reference: std::array::from_fn(|w| {
+                        let axle = config.params.axle_of_wheel(w);
+                        axle.c_sky.clamp(axle.c_min, axle.c_max)
+                    }),
+                    stroke_velocity_index: std::array::from_fn(|w| {
+                        layout
+                            .index_of(&shape.at_corner("stroke_velocity", w))
+                            .expect("every observation holds the stroke velocities")
+                    }),
+                })
+            }
+        };
         let shared = Shared {
             sensing,
+            force_action,
             wheelbase: config.params.wheelbase(),
             wheels: WheelTracks::of(&config.params),
             physics_dt,
@@ -111,6 +133,7 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     noise: Vec::new(),
                     state: [L::splat(0.0); S],
                     coefficient: std::array::from_fn(|w| L::splat(shared.damper.c_min[w])),
+                    observed_stroke_velocity: [L::splat(0.0); W],
                     mr: MrState::at_rest(&[L::splat(0.0); W]),
                     vehicle: shared.car.lane_constants(),
                     accumulator: Accumulator::new(),

@@ -40,8 +40,8 @@ pub use engine::{AnyEngine, Engine, EnvEngine, Seeds, new_engine};
 pub use layout::{EntryKind, ObservationEntry, ObservationLayout, ObservationMode, SENSOR_SIGNALS};
 pub use receding::{PreviewMpc, PreviewSight};
 pub use spec::{
-    AutoresetMode, COUNT_INFO, EnvConfig, EnvSettings, NON_FINITE_PENALTY, RewardWeights,
-    RoadChoice,
+    ActionMode, AutoresetMode, COUNT_INFO, DEFAULT_FORCE_SCALE, EnvConfig, EnvSettings,
+    NON_FINITE_PENALTY, RewardWeights, RoadChoice,
 };
 
 use crate::real::Lanes;

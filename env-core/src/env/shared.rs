@@ -23,6 +23,23 @@ pub(super) struct Shared<const W: usize, const S: usize> {
     pub(super) weights: [f64; 5],
     pub(super) inv_travel_sq: f64,
     pub(super) sensing: super::sensors::Sensing,
+    /// What `action_mode="force"` needs (None in the damping mode).
+    pub(super) force_action: Option<ForceAction<W>>,
+}
+
+/// What [`super::ActionMode::Force`] needs per damper.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct ForceAction<const W: usize> {
+    /// `force_scale` (N).
+    pub(super) scale: f64,
+    /// Each damper's coefficient range (N*s/m): the hardware's, whatever its command.
+    pub(super) c_min: [f64; W],
+    pub(super) c_max: [f64; W],
+    /// The passive damper's coefficient (N*s/m), each axle's c_sky within the range: an action
+    /// demands the force beyond this damper's.
+    pub(super) reference: [f64; W],
+    /// Where the observation holds each damper's stroke velocity.
+    pub(super) stroke_velocity_index: [usize; W],
 }
 
 impl<const W: usize, const S: usize> Shared<W, S> {

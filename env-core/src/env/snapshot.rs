@@ -49,6 +49,12 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                         w.f64(chunk.mr.internal_displacement[k].lane(lane));
                     }
                 }
+                if self.shared.force_action.is_some() {
+                    // The force mode's last observed stroke velocities (only then, as above).
+                    for k in 0..W {
+                        w.f64(chunk.observed_stroke_velocity[k].lane(lane));
+                    }
+                }
                 w.f64s(&chunk.accumulator.lane_values(lane));
                 slot.sensors.save(&self.shared.sensing, &mut w);
             }
@@ -119,6 +125,11 @@ impl<const W: usize, const S: usize> Engine<W, S> {
                     for k in 0..W {
                         chunk.mr.hysteresis[k].set_lane(lane, r.f64()?);
                         chunk.mr.internal_displacement[k].set_lane(lane, r.f64()?);
+                    }
+                }
+                if shared.force_action.is_some() {
+                    for k in 0..W {
+                        chunk.observed_stroke_velocity[k].set_lane(lane, r.f64()?);
                     }
                 }
                 if !chunk.accumulator.set_lane_values(lane, &r.f64s()?) {

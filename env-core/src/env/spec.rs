@@ -112,6 +112,73 @@ impl RewardWeights {
     }
 }
 
+/// What an action asks of each damper (`action_mode`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ActionMode {
+    /// The damping command: the coefficient (N*s/m), or the MR damper's voltage (V).
+    Damping,
+    /// The damper force demanded beyond the passive damper's, F (N, as F_d = c V_rel: positive
+    /// in extension): the damper is commanded to act with
+    /// [`crate::control::dissipative_coefficient`] of `c_sky V_rel + F` (c_sky within
+    /// [c_min, c_max], the passive law's coefficient), V_rel being the stroke velocity the
+    /// observation showed (its noise and delay included), through the damper's own command
+    /// ([`crate::vehicle::Vehicle::command_for`]); c_sky where |V_rel| is below
+    /// [`crate::control::STROKE_VELOCITY_EPSILON`]. The zero action acts with c_sky (the linear damper's passive law), and
+    /// the clipped LQR a clipped linear function of the full observation.
+    Force {
+        /// With `normalize_actions`, the action a in [-1, 1] demands F = scale atanh(a) (N):
+        /// linear about 0 (a = 0.1 is about 0.1 scale), a = +-1 as hard as the damper goes.
+        scale: f64,
+    },
+}
+
+/// The default `force_scale` (N): about the median damper force of the passive half car on a
+/// class D road at 100 km/h (and ten times a class A road's), so that the forces of every
+/// road class lie where atanh is nearly linear.
+pub const DEFAULT_FORCE_SCALE: f64 = 1000.0;
+
+impl ActionMode {
+    /// Parse `action_mode` and `force_scale` (None where not given).
+    pub fn parse(name: &str, force_scale: Option<f64>) -> Result<Self> {
+        match name {
+            "damping" => match force_scale {
+                Some(_) => Err(Error::invalid(
+                    "force_scale",
+                    "applies to action_mode=\"force\" only",
+                )),
+                None => Ok(Self::Damping),
+            },
+            "force" => {
+                let scale = force_scale.unwrap_or(DEFAULT_FORCE_SCALE);
+                crate::error::require_positive("force_scale", scale)?;
+                Ok(Self::Force { scale })
+            }
+            other => Err(Error::invalid(
+                "action_mode",
+                format!("must be \"damping\" or \"force\", got {other:?}"),
+            )),
+        }
+    }
+
+    /// The name `action_mode` takes.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Damping => "damping",
+            Self::Force { .. } => "force",
+        }
+    }
+
+    /// The force (N) that action `action` demands: the action itself, or with
+    /// `normalize_actions` `scale atanh(a)` of the action clipped to [-1, 1].
+    pub fn demanded_force(scale: f64, normalize_actions: bool, action: f64) -> f64 {
+        if normalize_actions {
+            scale * action.clamp(-1.0, 1.0).atanh()
+        } else {
+            action
+        }
+    }
+}
+
 /// The road of every episode.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RoadChoice {
@@ -157,6 +224,8 @@ pub struct EnvConfig {
     pub observation_mode: ObservationMode,
     /// Actions in [-1, 1] mapped linearly onto [c_min, c_max] (else N*s/m).
     pub normalize_actions: bool,
+    /// What an action asks of the dampers.
+    pub action_mode: ActionMode,
     /// Autoreset behaviour.
     pub autoreset: AutoresetMode,
     /// Measurement noise and delay of the observation (ideal by default).
@@ -352,6 +421,10 @@ impl EnvConfig {
         let reward_weights = reward_weights(&mut kw, model)?;
         let observation_mode = ObservationMode::parse(&kw.str_or("observation_mode", "sensors")?)?;
         let normalize_actions = kw.bool_or("normalize_actions", false)?;
+        let action_mode = ActionMode::parse(
+            &kw.str_or("action_mode", "damping")?,
+            kw.f64("force_scale")?,
+        )?;
         let mut noise = kw.map("observation_noise")?;
         if let Some(std) = kw.f64("preview_noise")? {
             if preview.distance == 0.0 {
@@ -409,6 +482,7 @@ impl EnvConfig {
             reward_weights,
             observation_mode,
             normalize_actions,
+            action_mode,
             autoreset,
             sensors,
             preview,

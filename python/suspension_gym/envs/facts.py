@@ -23,6 +23,9 @@ def make_spaces(facts: _core.EnvFacts) -> tuple[spaces.Box, spaces.Box]:
     high = np.asarray(facts.command_max, dtype=np.float32)
     if facts.normalize_actions:
         action_space = spaces.Box(-1.0, 1.0, shape=low.shape, dtype=np.float32)
+    elif facts.action_mode == "force":
+        # Any force may be demanded (N); the damper does what it can of it.
+        action_space = spaces.Box(-np.inf, np.inf, shape=low.shape, dtype=np.float32)
     else:
         action_space = spaces.Box(low, high, dtype=np.float32)
     layout = facts.observation_layout
@@ -102,8 +105,19 @@ class EngineAttributes:
 
     @property
     def normalize_actions(self) -> bool:
-        """Whether actions are in [-1, 1] (else N*s/m)."""
+        """Whether actions are in [-1, 1] (else the command's unit, or N in the force mode)."""
         return self.facts.normalize_actions
+
+    @property
+    def action_mode(self) -> str:
+        """``"damping"`` (the action is the damping command) or ``"force"`` (the damper force
+        demanded; see ``action_mode`` in the keyword table)."""
+        return self.facts.action_mode
+
+    @property
+    def force_scale(self) -> float | None:
+        """The force mode's ``force_scale`` (N); None in the damping mode."""
+        return self.facts.force_scale
 
     @property
     def observation_mode(self) -> str:

@@ -36,7 +36,7 @@ SHIPPED_AGENT = SHIPPED_AGENTS[0]
 
 #: Environment keywords a training record fixes for its agent: the agent's observations and
 #: actions depend on them. (The road and the vehicle are the suite's.)
-AGENT_ENV_KEYWORDS = ("normalize_actions", "observation_mode", "control_dt", "physics_dt")
+AGENT_ENV_KEYWORDS = ("normalize_actions", "action_mode", "force_scale", "observation_mode", "control_dt", "physics_dt")
 
 
 #: Observation modes tried, in order, for an agent without a training record.

@@ -100,6 +100,7 @@ ENV_FACTS = (
     "params",
     "observation_names",
     "normalize_actions",
+    "action_mode",
     "observation_mode",
     "reward_weights",
     "travel_limit",
@@ -619,6 +620,11 @@ class Policy:
         self, name: str, env: Any, gains: str = "thesis", gains_file: str | pathlib.Path | None = None, **params: Any
     ) -> None:
         facts = env_facts(env)
+        if facts["action_mode"] != "damping":
+            raise ValueError(
+                f"invalid `env`: the laws command the damping, and this env takes forces "
+                f"(action_mode={facts['action_mode']!r}); make it with action_mode='damping'"
+            )
         law = _law(name)
         if gains not in GAINS:
             raise ValueError(f"invalid `gains`: must be one of {', '.join(map(repr, GAINS))}, got {gains!r}")
