@@ -296,13 +296,13 @@ pub const INTERFACE_KEYWORDS: &[Keyword] = &[
          acts with (c_sky V_rel + F) / V_rel within [c_min, c_max] where that dissipates, else \
          c_min, V_rel the stroke velocity the observation showed; 0 acts with c_sky, the linear \
          damper's passive law, and every command stays reachable, so the best policy is the same \
-         task's)",
+         task's; needs normalize_actions=True, see force_scale)",
     ),
     keyword(
         "force_scale",
         "1000",
-        "action_mode=\"force\" with normalize_actions: the action a in [-1, 1] demands \
-         F = force_scale * atanh(a) (N); +-1: as hard as the damper goes",
+        "action_mode=\"force\": the action a in [-1, 1] demands F = force_scale * atanh(a) (N); \
+         +-1: as hard as the damper goes",
     ),
     keyword(
         "observation_mode",

@@ -119,7 +119,7 @@ pub struct EnvFacts {
     pub command_min: Vec<f64>,
     /// The highest command per damper: c_max (N*s/m), or the MR damper's highest voltage (V).
     pub command_max: Vec<f64>,
-    /// Whether actions are in [-1, 1] (else the command's unit, or N in the force mode).
+    /// Whether actions are in [-1, 1] (else the command's unit; always in the force mode).
     pub normalize_actions: bool,
     /// "damping" (the action is the command) or "force" (the damper force demanded).
     pub action_mode: &'static str,

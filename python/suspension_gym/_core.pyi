@@ -106,7 +106,7 @@ class EnvFacts:
         """Highest damping coefficient per damper (N*s/m), front first."""
     @property
     def normalize_actions(self) -> bool:
-        """Whether actions are in [-1, 1] (else the command's unit, or N in the force mode)."""
+        """Whether actions are in [-1, 1] (else the command's unit; always in the force mode)."""
     @property
     def action_mode(self) -> str:
         """``"damping"`` (the action is the command) or ``"force"`` (the damper force demanded)."""

@@ -444,8 +444,8 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 let a = actions[lane * W + w] as f64;
                 let c = if let Some(force) = &shared.force_action {
                     let v = self.observed_stroke_velocity[w].0[lane];
-                    let demanded = force.reference[w] * v
-                        + ActionMode::demanded_force(force.scale, config.normalize_actions, a);
+                    let demanded =
+                        force.reference[w] * v + ActionMode::demanded_force(force.scale, a);
                     // Where the damper barely moves (the first step from rest) no force tells a
                     // coefficient: the passive one is held, so that the zero action is the
                     // passive damper throughout.

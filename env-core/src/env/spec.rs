@@ -123,18 +123,22 @@ pub enum ActionMode {
     /// [c_min, c_max], the passive law's coefficient), V_rel being the stroke velocity the
     /// observation showed (its noise and delay included), through the damper's own command
     /// ([`crate::vehicle::Vehicle::command_for`]); c_sky where |V_rel| is below
-    /// [`crate::control::STROKE_VELOCITY_EPSILON`]. The zero action acts with c_sky (the linear damper's passive law), and
-    /// the clipped LQR a clipped linear function of the full observation.
+    /// [`crate::control::STROKE_VELOCITY_EPSILON`]. The zero action acts with c_sky (the
+    /// linear damper's passive law), and the clipped LQR is a clipped linear function of the
+    /// full observation.
+    /// Its actions are normalised (`normalize_actions`): a in [-1, 1] demands
+    /// F = scale atanh(a).
     Force {
-        /// With `normalize_actions`, the action a in [-1, 1] demands F = scale atanh(a) (N):
-        /// linear about 0 (a = 0.1 is about 0.1 scale), a = +-1 as hard as the damper goes.
+        /// The force scale (N): F is about `scale a` for small a (a = 0.1 demands 0.1003
+        /// scale), and a = +-1 demands as hard as the damper goes.
         scale: f64,
     },
 }
 
-/// The default `force_scale` (N): about the median damper force of the passive half car on a
-/// class D road at 100 km/h (and ten times a class A road's), so that the forces of every
-/// road class lie where atanh is nearly linear.
+/// The default `force_scale` (N): between the median (576 N) and the 90th percentile (1378 N)
+/// of the passive half car's damper forces on a class D road at 100 km/h, 14 times a class A
+/// road's median (72 N), so that most forces of every road class lie where atanh is nearly
+/// linear.
 pub const DEFAULT_FORCE_SCALE: f64 = 1000.0;
 
 impl ActionMode {
@@ -168,14 +172,10 @@ impl ActionMode {
         }
     }
 
-    /// The force (N) that action `action` demands: the action itself, or with
-    /// `normalize_actions` `scale atanh(a)` of the action clipped to [-1, 1].
-    pub fn demanded_force(scale: f64, normalize_actions: bool, action: f64) -> f64 {
-        if normalize_actions {
-            scale * action.clamp(-1.0, 1.0).atanh()
-        } else {
-            action
-        }
+    /// The force (N) that the normalised action `action` demands at force scale `scale` (N):
+    /// `scale atanh(a)` of the action clipped to [-1, 1].
+    pub fn demanded_force(scale: f64, action: f64) -> f64 {
+        scale * action.clamp(-1.0, 1.0).atanh()
     }
 }
 
@@ -222,7 +222,8 @@ pub struct EnvConfig {
     pub reward_weights: RewardWeights,
     /// Observation layout.
     pub observation_mode: ObservationMode,
-    /// Actions in [-1, 1] mapped linearly onto [c_min, c_max] (else N*s/m).
+    /// Actions in [-1, 1]: mapped linearly onto the command's range (else its unit), or in the
+    /// force mode onto forces through `force_scale`.
     pub normalize_actions: bool,
     /// What an action asks of the dampers.
     pub action_mode: ActionMode,
@@ -425,6 +426,14 @@ impl EnvConfig {
             &kw.str_or("action_mode", "damping")?,
             kw.f64("force_scale")?,
         )?;
+        if action_mode != ActionMode::Damping && !normalize_actions {
+            // (A force has no bound a Box could state: the mode's actions are its tanh.)
+            return Err(Error::invalid(
+                "action_mode",
+                "\"force\" takes normalised actions, tanh(F / force_scale) in [-1, 1]: give \
+                 normalize_actions=True too",
+            ));
+        }
         let mut noise = kw.map("observation_noise")?;
         if let Some(std) = kw.f64("preview_noise")? {
             if preview.distance == 0.0 {

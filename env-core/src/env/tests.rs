@@ -589,9 +589,14 @@ fn errors_name_their_keyword() {
         (
             kw(&[
                 ("action_mode", config::Value::Str("force".into())),
+                ("normalize_actions", config::Value::Bool(true)),
                 ("force_scale", config::Value::Float(-1.0)),
             ]),
             "force_scale",
+        ),
+        (
+            kw(&[("action_mode", config::Value::Str("force".into()))]),
+            "action_mode",
         ),
         (kw(&[("whatever", config::Value::Int(3))]), "whatever"),
         (
@@ -654,37 +659,35 @@ fn run_episodes_steps_rows_that_ended_early_on_without_counting_them() {
     assert!(!record.terminated[1] && record.truncated[0] && record.truncated[2]);
 }
 
-/// The force mode's settings, with `normalize_actions` or not.
-fn force_mode(normalize: bool) -> Vec<(String, config::Value)> {
+/// The force mode's settings (its actions normalised).
+fn force_mode() -> Vec<(String, config::Value)> {
     vec![
         (
             "action_mode".to_string(),
             config::Value::Str("force".into()),
         ),
-        (
-            "normalize_actions".to_string(),
-            config::Value::Bool(normalize),
-        ),
+        ("normalize_actions".to_string(), config::Value::Bool(true)),
     ]
 }
 
 #[test]
 fn the_force_mode_is_thread_invariant_and_restores_bit_identically() {
-    let mut noisy = force_mode(false);
+    // Actions from 0 to 1 (the last ones demand as hard as the damper goes).
+    let scale = 2.5e-4;
+    let mut noisy = force_mode();
     noisy.extend(sensors());
-    check_thread_and_chunk_invariance(noisy.clone(), 1.0);
-    check_restore(noisy, 1.0);
-    let mut mr_force = force_mode(false);
+    check_thread_and_chunk_invariance(noisy.clone(), scale);
+    check_restore(noisy, scale);
+    let mut mr_force = force_mode();
     mr_force.extend(mr());
-    check_restore(mr_force, 1.0);
+    check_restore(mr_force, scale);
 }
 
 /// A force-mode action commands what the damping mode's user would command for that force:
 /// the dissipative coefficient of the passive damper's force plus the demand, at the stroke
-/// velocity the observation showed
-/// (noise and delay included), through the damper's command (the asymmetric damper's ratio,
-/// the MR damper's inverse). The damping-mode twin is given that command as an f32, so the two
-/// agree to its rounding, not bit for bit.
+/// velocity the observation showed (noise and delay included), through the damper's command
+/// (the asymmetric damper's ratio, the MR damper's inverse). The damping-mode twin is given
+/// that command as an f32, so the two agree to its rounding, not bit for bit.
 #[test]
 fn a_force_is_the_damping_command_of_its_dissipative_coefficient() {
     let cases: Vec<(&str, Vec<(String, config::Value)>)> = vec![
@@ -702,79 +705,75 @@ fn a_force_is_the_damping_command_of_its_dissipative_coefficient() {
         ("mr", mr()),
     ];
     for (name, damper) in cases {
-        for normalize in [false, true] {
-            let mut extra = damper.clone();
-            extra.extend(sensors());
-            let damping = settings(extra.clone(), AutoresetMode::NextStep);
-            extra.extend(force_mode(normalize));
-            let force = settings(extra, AutoresetMode::NextStep);
-            let n = 3;
-            let mut f_engine = make_engine(force.clone(), n, 1, 0);
-            let mut d_engine = make_engine(damping.clone(), n, 1, 0);
-            let (mut f, mut d) = (Buffers::new(&force, n), Buffers::new(&damping, n));
-            f_engine.reset(Seeds::Base(40), None, &mut f.obs).unwrap();
-            d_engine.reset(Seeds::Base(40), None, &mut d.obs).unwrap();
-            let car = crate::vehicle::Vehicle::<2, 8>::new(&force.params, force.options).unwrap();
-            let scale = match force.action_mode {
-                ActionMode::Force { scale } => scale,
-                ActionMode::Damping => unreachable!(),
-            };
-            let obs_dim = force.obs_dim();
-            let (mut f_return, mut d_return) = (0.0, 0.0);
-            for step in 0..25 {
-                let mut demands = Vec::new();
-                let mut commands = Vec::new();
-                for i in 0..n {
-                    for w in 0..2 {
-                        // Both signs, magnitudes up to 3 kN (normalised: up to 0.95).
-                        let phase = (step * 7 + i * 3 + w) as f64;
-                        let demand = 0.95 * phase.sin();
-                        let action = if normalize { demand } else { 3000.0 * demand };
-                        let demanded =
-                            ActionMode::demanded_force(scale, normalize, action as f32 as f64);
-                        let v = f.obs[i * obs_dim + 5 * w + 1] as f64;
-                        let axle = force.params.axle_of_wheel(w);
-                        let c = if v.abs() <= crate::control::STROKE_VELOCITY_EPSILON {
-                            axle.c_sky
-                        } else {
-                            crate::control::dissipative_coefficient(
-                                axle.c_sky * v + demanded,
-                                v,
-                                axle.c_min,
-                                axle.c_max,
-                            )
-                        };
-                        demands.push(action as f32);
-                        commands.push(car.command_for(c, v) as f32);
-                    }
-                }
-                f.step(&mut f_engine, &demands).unwrap();
-                d.step(&mut d_engine, &commands).unwrap();
-                f_return += f.reward.iter().sum::<f64>();
-                d_return += d.reward.iter().sum::<f64>();
-                for (a, b) in f.obs.iter().zip(&d.obs) {
-                    assert!(
-                        (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
-                        "{name} normalised {normalize} step {step}: {a} vs {b}"
-                    );
+        let mut extra = damper.clone();
+        extra.extend(sensors());
+        let damping = settings(extra.clone(), AutoresetMode::NextStep);
+        extra.extend(force_mode());
+        let force = settings(extra, AutoresetMode::NextStep);
+        let n = 3;
+        let mut f_engine = make_engine(force.clone(), n, 1, 0);
+        let mut d_engine = make_engine(damping.clone(), n, 1, 0);
+        let (mut f, mut d) = (Buffers::new(&force, n), Buffers::new(&damping, n));
+        f_engine.reset(Seeds::Base(40), None, &mut f.obs).unwrap();
+        d_engine.reset(Seeds::Base(40), None, &mut d.obs).unwrap();
+        let car = crate::vehicle::Vehicle::<2, 8>::new(&force.params, force.options).unwrap();
+        let scale = match force.action_mode {
+            ActionMode::Force { scale } => scale,
+            ActionMode::Damping => unreachable!(),
+        };
+        let obs_dim = force.obs_dim();
+        let (mut f_return, mut d_return) = (0.0, 0.0);
+        for step in 0..25 {
+            let mut demands = Vec::new();
+            let mut commands = Vec::new();
+            for i in 0..n {
+                for w in 0..2 {
+                    // Both signs, up to 0.95 (1.8 times the force scale).
+                    let phase = (step * 7 + i * 3 + w) as f64;
+                    let action = (0.95 * phase.sin()) as f32;
+                    let demanded = ActionMode::demanded_force(scale, action as f64);
+                    let v = f.obs[i * obs_dim + 5 * w + 1] as f64;
+                    let axle = force.params.axle_of_wheel(w);
+                    let c = if v.abs() <= crate::control::STROKE_VELOCITY_EPSILON {
+                        axle.c_sky
+                    } else {
+                        crate::control::dissipative_coefficient(
+                            axle.c_sky * v + demanded,
+                            v,
+                            axle.c_min,
+                            axle.c_max,
+                        )
+                    };
+                    demands.push(action);
+                    commands.push(car.command_for(c, v) as f32);
                 }
             }
-            assert!(
-                ((f_return - d_return) / d_return).abs() < 1e-4,
-                "{name} normalised {normalize}: {f_return} vs {d_return}"
-            );
+            f.step(&mut f_engine, &demands).unwrap();
+            d.step(&mut d_engine, &commands).unwrap();
+            f_return += f.reward.iter().sum::<f64>();
+            d_return += d.reward.iter().sum::<f64>();
+            for (a, b) in f.obs.iter().zip(&d.obs) {
+                assert!(
+                    (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
+                    "{name} step {step}: {a} vs {b}"
+                );
+            }
         }
+        assert!(
+            ((f_return - d_return) / d_return).abs() < 1e-4,
+            "{name}: {f_return} vs {d_return}"
+        );
     }
 }
 
 #[test]
 fn the_normalised_force_is_linear_about_zero_and_saturates_at_the_bounds() {
     let scale = DEFAULT_FORCE_SCALE;
-    assert_eq!(ActionMode::demanded_force(scale, true, 0.0), 0.0);
-    assert!((ActionMode::demanded_force(scale, true, 0.01) - 10.0).abs() < 1e-3);
-    assert_eq!(ActionMode::demanded_force(scale, true, 1.0), f64::INFINITY);
-    assert_eq!(ActionMode::demanded_force(scale, true, 7.0), f64::INFINITY);
-    assert_eq!(ActionMode::demanded_force(scale, false, 7.0), 7.0);
+    assert_eq!(ActionMode::demanded_force(scale, 0.0), 0.0);
+    assert!((ActionMode::demanded_force(scale, 0.01) - 10.0).abs() < 1e-3);
+    assert_eq!(ActionMode::demanded_force(scale, 1.0), f64::INFINITY);
+    assert_eq!(ActionMode::demanded_force(scale, 7.0), f64::INFINITY);
+    assert_eq!(ActionMode::demanded_force(scale, -7.0), f64::NEG_INFINITY);
     // An infinite demand is the damper's hardest, on either side of the stroke.
     for v in [0.3f64, -0.3] {
         let c =
@@ -788,7 +787,7 @@ fn the_normalised_force_is_linear_about_zero_and_saturates_at_the_bounds() {
 
 #[test]
 fn the_force_mode_refuses_what_plans_or_commands_damping() {
-    let config = settings(force_mode(true), AutoresetMode::NextStep);
+    let config = settings(force_mode(), AutoresetMode::NextStep);
     let err = crate::env::ClairvoyantEpisode::new(config, 3).unwrap_err();
     assert_eq!(err.name, "action_mode");
 }

@@ -23,9 +23,6 @@ def make_spaces(facts: _core.EnvFacts) -> tuple[spaces.Box, spaces.Box]:
     high = np.asarray(facts.command_max, dtype=np.float32)
     if facts.normalize_actions:
         action_space = spaces.Box(-1.0, 1.0, shape=low.shape, dtype=np.float32)
-    elif facts.action_mode == "force":
-        # Any force may be demanded (N); the damper does what it can of it.
-        action_space = spaces.Box(-np.inf, np.inf, shape=low.shape, dtype=np.float32)
     else:
         action_space = spaces.Box(low, high, dtype=np.float32)
     layout = facts.observation_layout
@@ -105,7 +102,7 @@ class EngineAttributes:
 
     @property
     def normalize_actions(self) -> bool:
-        """Whether actions are in [-1, 1] (else the command's unit, or N in the force mode)."""
+        """Whether actions are in [-1, 1] (else the command's unit; always in the force mode)."""
         return self.facts.normalize_actions
 
     @property
