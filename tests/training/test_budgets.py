@@ -1,6 +1,7 @@
 """docs/training.md's "What a budget buys" measures the training runs against the laws on the
 training CLI's validation episodes: those laws' returns, and the shipped PPO agent's, are what
-the code gives on them now (a change of the env that moves them calls for measuring again)."""
+the code gives on them now (a change of the env that moves them calls for measuring again); and
+"Learning from scratch"'s recorded runs against the laws."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ import csv
 import json
 import pathlib
 import re
+import shlex
 
+import numpy as np
 import pytest
 
 from suspension_gym import HALF_CAR_ID, baselines, benchmark, data
@@ -115,3 +118,35 @@ def test_the_shipped_scratch_agents_are_the_documented_runs(agent, seed, law):
     assert row in text
     assert f"| **{held_out:.2f}** ({held_out - held_out_law:+.2f} [" in text
     assert f"{suite_law:.2f}, {held_out_law:.2f})" in text
+
+
+FORCE_RUNS = DOC.parents[1] / "baselines" / "results" / "learning" / "force"
+
+
+def test_the_linear_force_runs_are_the_documented_recipe_and_returns():
+    """The subsection on force actions and a linear policy: the recorded runs are the documented
+    command, and their kept validation return, held-out return and paired difference from the
+    tuned clipped LQR are what the code gives now."""
+    from tests.training.test_first_agent import held_out_returns, paired, run_arguments
+
+    text = scratch_section()
+    documented = next(
+        shlex.split(line)[3:]
+        for block in re.findall(r"```sh\n(.*?)```", DOC.read_text(), re.S)
+        for line in block.replace("\\\n", " ").splitlines()
+        if line.startswith("python -m suspension_gym.train") and "action_mode=force" in line and "--net ''" in line
+    )
+    law = held_out_returns("clipped_lqr:tuned")
+    assert f"tuned `clipped_lqr`'s {float(np.concatenate(law).mean()):.2f}" in text
+    for seed in (0, 1, 2):
+        run = FORCE_RUNS / f"linear_full_seed{seed}"
+        record = json.loads((run / "training_record.json").read_text())
+        argv = record["command"][3:]
+        assert argv[argv.index("--seed") + 1] == str(seed)
+        assert run_arguments(argv) == run_arguments(documented)
+        assert record["env_kwargs"]["action_mode"] == "force" and record["arguments"]["net"] == []
+        mean, difference, low, high = paired(benchmark.load_agent(run), law)
+        validation = record["final_evaluation"]["mean_return"]
+        interval = f"{difference:+.2f} [{low:+.2f}, {high:+.2f}]"
+        row = f"| {seed} | {validation:.1f} | {mean:.2f} | {interval} | {record['wall_time_s']:.0f} s |"
+        assert row in text, row
