@@ -11,9 +11,8 @@ use super::layout::ObservationMode;
 use super::sensors;
 use super::shared::Shared;
 use super::slot::Slot;
-use super::spec::{ActionMode, AutoresetMode, NON_FINITE_PENALTY, RewardWeights};
+use super::spec::{AutoresetMode, NON_FINITE_PENALTY, RewardWeights};
 use super::{L, LANES};
-use crate::control::{STROKE_VELOCITY_EPSILON, dissipative_coefficient};
 use crate::integrate::{StageTime, rk4_advance};
 use crate::metrics::Accumulator;
 use crate::real::Real;
@@ -444,17 +443,7 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                 let a = actions[lane * W + w] as f64;
                 let c = if let Some(force) = &shared.force_action {
                     let v = self.observed_stroke_velocity[w].0[lane];
-                    let demanded =
-                        force.reference[w] * v + ActionMode::demanded_force(force.scale, a);
-                    // Where the damper barely moves (the first step from rest) no force tells a
-                    // coefficient: the passive one is held, so that the zero action is the
-                    // passive damper throughout.
-                    let coefficient = if v.abs() <= STROKE_VELOCITY_EPSILON {
-                        force.reference[w]
-                    } else {
-                        dissipative_coefficient(demanded, v, force.c_min[w], force.c_max[w])
-                    };
-                    shared.car.command_for(coefficient, v)
+                    shared.car.command_for(force.coefficient(w, a, v), v)
                 } else if config.normalize_actions {
                     let (lo, hi) = (shared.damper.c_min[w], shared.damper.c_max[w]);
                     lo + (a + 1.0) * 0.5 * (hi - lo)

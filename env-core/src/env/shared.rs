@@ -1,7 +1,8 @@
 //! What every chunk of an engine reads and nothing writes: the configuration, the vehicle, the
 //! damper, the road generator and the constants of the metrics and the reward.
 
-use super::spec::EnvConfig;
+use super::spec::{ActionMode, EnvConfig};
+use crate::control::{STROKE_VELOCITY_EPSILON, dissipative_coefficient};
 use crate::metrics::MetricConstants;
 use crate::road::{RoadGenerator, WheelTracks};
 use crate::vehicle::{Damper, Vehicle};
@@ -40,6 +41,22 @@ pub(super) struct ForceAction<const W: usize> {
     pub(super) reference: [f64; W],
     /// Where the observation holds each damper's stroke velocity.
     pub(super) stroke_velocity_index: [usize; W],
+}
+
+impl<const W: usize> ForceAction<W> {
+    /// The coefficient (N*s/m) damper `w` is to act with under the normalised action `action`
+    /// at the observed stroke velocity `v` (m/s): the dissipative coefficient of the passive
+    /// damper's force plus the demand. Where the damper barely moves (the first step from rest)
+    /// no force tells a coefficient: the passive one is held, so that the zero action is the
+    /// passive damper throughout.
+    #[inline(always)]
+    pub(super) fn coefficient(&self, w: usize, action: f64, v: f64) -> f64 {
+        if v.abs() <= STROKE_VELOCITY_EPSILON {
+            return self.reference[w];
+        }
+        let demanded = self.reference[w] * v + ActionMode::demanded_force(self.scale, action);
+        dissipative_coefficient(demanded, v, self.c_min[w], self.c_max[w])
+    }
 }
 
 impl<const W: usize, const S: usize> Shared<W, S> {
