@@ -123,10 +123,11 @@ def test_the_shipped_scratch_agents_are_the_documented_runs(agent, seed, law):
 FORCE_RUNS = DOC.parents[1] / "baselines" / "results" / "learning" / "force"
 
 
-def test_the_linear_force_runs_are_the_documented_recipe_and_returns():
-    """The subsection on force actions and a linear policy: the recorded runs are the documented
-    command, and their kept validation return, held-out return and paired difference from the
-    tuned clipped LQR are what the code gives now."""
+@pytest.mark.parametrize(("observation_mode", "law"), [("full", "clipped_lqr"), ("sensors", "clipped_lqg")])
+def test_the_linear_force_runs_are_the_documented_recipe_and_returns(observation_mode, law):
+    """The subsection on force actions and a linear policy: the recorded runs of each observation
+    mode are the documented command, and their kept validation return, held-out return and paired
+    difference from the tuned law of that observation are what the code gives now."""
     from tests.training.test_first_agent import held_out_returns, paired, run_arguments
 
     text = scratch_section()
@@ -136,17 +137,43 @@ def test_the_linear_force_runs_are_the_documented_recipe_and_returns():
         for line in block.replace("\\\n", " ").splitlines()
         if line.startswith("python -m suspension_gym.train") and "action_mode=force" in line and "--net ''" in line
     )
-    law = held_out_returns("clipped_lqr:tuned")
-    assert f"tuned `clipped_lqr`'s {float(np.concatenate(law).mean()):.2f}" in text
+    # The documented command is the full observation's; the sensors' runs differ in that alone.
+    documented = [f"observation_mode={observation_mode}" if a == "observation_mode=full" else a for a in documented]
+    law_returns = held_out_returns(f"{law}:tuned")
+    assert f"tuned `{law}`'s {float(np.concatenate(law_returns).mean()):.2f}" in text
+    table = text[text.index(f"| seed | validation | held-out | vs tuned `{law}` | wall |") :]
     for seed in (0, 1, 2):
-        run = FORCE_RUNS / f"linear_full_seed{seed}"
+        run = FORCE_RUNS / f"linear_{observation_mode}_seed{seed}"
         record = json.loads((run / "training_record.json").read_text())
         argv = record["command"][3:]
         assert argv[argv.index("--seed") + 1] == str(seed)
         assert run_arguments(argv) == run_arguments(documented)
         assert record["env_kwargs"]["action_mode"] == "force" and record["arguments"]["net"] == []
-        mean, difference, low, high = paired(benchmark.load_agent(run), law)
+        assert record["env_kwargs"]["observation_mode"] == observation_mode
+        mean, difference, low, high = paired(benchmark.load_agent(run), law_returns)
         validation = record["final_evaluation"]["mean_return"]
         interval = f"{difference:+.2f} [{low:+.2f}, {high:+.2f}]"
         row = f"| {seed} | {validation:.1f} | {mean:.2f} | {interval} | {record['wall_time_s']:.0f} s |"
-        assert row in text, row
+        assert row in table, row
+
+
+def test_the_sensor_runs_lead_inside_the_training_speeds_and_trail_outside():
+    """The paragraph after the sensors' table: seed 0 against the tuned clipped LQG per held-out
+    condition, ahead at 50-90 km/h on classes B-D, behind at 110 km/h on class D, by the stated
+    shares of the law's return."""
+    from tests.training.test_first_agent import held_out_returns
+
+    text = scratch_section()
+    suite = benchmark.HELD_OUT_SUITE
+    names = [c.name for c in suite.conditions()]
+    agent = dict(zip(names, held_out_returns(benchmark.load_agent(FORCE_RUNS / "linear_sensors_seed0"))))
+    law = dict(zip(names, held_out_returns("clipped_lqg:tuned")))
+
+    def gain(conditions: list[str]) -> float:
+        ours, theirs = (sum(float(r[c].sum()) for c in conditions) for r in (agent, law))
+        return 100 * (ours - theirs) / abs(theirs)
+
+    inside = {k: [f"ISO {k} {v} km/h" for v in (50, 70, 90)] for k in "BCD"}
+    assert all(gain([c]) > 0 for conditions in inside.values() for c in conditions)
+    assert f"by {gain(inside['D']):.1f} % on class D and {gain(inside['C']):.1f} % on class C over those three speeds" in text
+    assert f"110 km/h (by {-gain(['ISO D 110 km/h']):.1f} % on class D)" in text
