@@ -3,8 +3,9 @@
 Env-steps per second of whole training runs, the learner included, on the half car with the
 training CLI's roads, in one run so that the ratios compare like with like on a shared machine:
 
-- the recommended from-scratch recipe (CMA-ES, docs/training.md "Learning from scratch") and the
-  one-minute PPO recipe (the docs' first tutorial), both through ``python -m suspension_gym.train``;
+- the recommended from-scratch recipe (CMA-ES of a linear policy with force actions,
+  docs/training.md "Force actions and a linear policy") and the one-minute PPO recipe (force
+  actions, the docs' first tutorial), both through ``python -m suspension_gym.train``;
 - the training CLI's PPO settings (the shipped PPO agent's);
 - Stable-Baselines3's PPO and SAC at their default settings on the same env through
   :class:`suspension_gym.sb3.SB3VecEnv`, on 1 environment (``make_vec_env``'s default) and, for
@@ -35,11 +36,13 @@ import gymnasium as gym
 from suspension_gym import HALF_CAR_ID
 from suspension_gym.training import train
 
-#: The recommended from-scratch recipe's arguments (docs/training.md), but its length.
-CMAES_RECIPE = ["--algo", "cmaes", "--net", "8", "--episodes-per-candidate", "16", "--sigma", "0.05"]
+#: The recommended from-scratch recipe's arguments (docs/training.md, "Force actions and a linear
+#: policy"), but its length and its observation mode (the throughput is the same with either).
+CMAES_RECIPE = ["--algo", "cmaes", "--net", "", "--episodes-per-candidate", "16", "--sigma", "0.05"]
+CMAES_RECIPE += ["--env-kwarg", "action_mode=force"]
 #: The one-minute PPO recipe's arguments (docs/training.md, the first tutorial), but its length.
-PPO_MINUTE_RECIPE = ["--algo", "ppo", "--n-envs", "16", "--n-steps", "256", "--batch-size", "1024", "--n-epochs", "4"]
-PPO_MINUTE_RECIPE += ["--learning-rate", "1e-3", "--log-std-init", "-1.5"]
+PPO_MINUTE_RECIPE = ["--algo", "ppo", "--env-kwarg", "action_mode=force", "--n-envs", "16", "--n-steps", "256"]
+PPO_MINUTE_RECIPE += ["--batch-size", "1024", "--n-epochs", "4", "--learning-rate", "1e-3", "--log-std-init", "-1.5"]
 #: The training CLI's PPO defaults (the shipped PPO agent's settings).
 PPO_CLI = ["--algo", "ppo"]
 

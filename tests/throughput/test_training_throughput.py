@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import pathlib
 import re
+import shlex
 
 import pytest
 
@@ -13,10 +14,18 @@ from benches import training_throughput as bench
 
 
 def test_the_cli_recipes_are_the_documented_ones():
+    """Each recipe's options (pairs of an option and its value) are those of one documented
+    training command."""
     doc = pathlib.Path(__file__).resolve().parents[2] / "docs" / "training.md"
-    text = " ".join(doc.read_text().replace("\\\n", " ").split())
+    commands = [
+        shlex.split(line)[3:]
+        for block in re.findall(r"```sh\n(.*?)```", doc.read_text(), re.S)
+        for line in block.replace("\\\n", " ").splitlines()
+        if line.startswith("python -m suspension_gym.train ")
+    ]
     for recipe in (bench.CMAES_RECIPE, bench.PPO_MINUTE_RECIPE):
-        assert "python -m suspension_gym.train " + " ".join(recipe) in text, recipe
+        wanted = set(zip(recipe[::2], recipe[1::2]))
+        assert any(wanted <= set(zip(command, command[1:])) for command in commands), recipe
 
 
 def test_a_cli_run_reports_its_records_steps_and_wall_time():
@@ -57,10 +66,15 @@ def test_the_documented_rates_are_the_recorded_ones():
     text = " ".join((root / "docs" / "training.md").read_text().split())
     for name, phrase in (
         ("CMA-ES, the from-scratch recipe (train CLI)", "CMA-ES {} env-steps/s"),
-        ("PPO, the one-minute recipe (train CLI)", "the one-minute PPO {},"),
+        ("PPO, the one-minute recipe (train CLI)", "the one-minute PPO {} ("),
         ("PPO, the train CLI's defaults (64 envs)", "the CLI's PPO {},"),
         ("SB3 PPO defaults, 64 envs", "defaults {} on 64 environments"),
         ("SB3 PPO defaults, 1 env", "and {} on one"),
-        ("SB3 SAC defaults, 1 env", "SAC at its defaults {}."),
+        ("SB3 SAC defaults, 1 env", "SAC at its defaults {}:"),
     ):
         assert phrase.format(rates[name]) in text, name
+    rate = {name: float(value.replace(",", "")) for name, value in rates.items()}
+    sb3 = rate["SB3 PPO defaults, 64 envs"]
+    ppo, cmaes = rate["PPO, the one-minute recipe (train CLI)"], rate["CMA-ES, the from-scratch recipe (train CLI)"]
+    assert f"the one-minute PPO runs {ppo / sb3:.1f} times as many" in text
+    assert f"CMA-ES {cmaes / sb3:.0f} times." in text
