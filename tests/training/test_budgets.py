@@ -177,3 +177,46 @@ def test_the_sensor_runs_lead_inside_the_training_speeds_and_trail_outside():
     assert all(gain([c]) > 0 for conditions in inside.values() for c in conditions)
     assert f"by {gain(inside['D']):.1f} % on class D and {gain(inside['C']):.1f} % on class C over those three speeds" in text
     assert f"110 km/h (by {-gain(['ISO D 110 km/h']):.1f} % on class D)" in text
+
+
+def test_what_force_actions_buy_is_the_recorded_budgets():
+    """ "What a budget buys" on force actions: the budgets and last returns it states are the
+    recorded table's (itself checked against the runs' records by test_curves)."""
+    learning = DOC.parents[1] / "baselines" / "results" / "learning"
+    with open(learning / "learning_budgets.csv") as f:
+        passed = {(row["run"], row["law"]): row for row in csv.DictReader(f)}
+    with open(learning / "learning_curves.csv") as f:
+        last = {row["run"]: float(row["mean_return"]) for row in csv.DictReader(f) if row["timesteps"]}
+    text = section()
+
+    def at(run: str, law: str) -> str:
+        row = passed[(run, law)]
+        return f"{int(row['first_passed_at_timesteps']) / 1e6:.3g} M"
+
+    ppo, sac = "ppo_force_seed0", "sac_force_seed0"
+    wall = f"{float(passed[(ppo, 'passive:tuned')]['wall_time_s']):.0f} s"
+    assert f"PPO passes the tuned passive damper after {at(ppo, 'passive:tuned')} steps ({wall}) instead of" in text
+    assert f"instead of {at('ppo_seed0', 'passive:tuned')}" in text
+    wall = f"{float(passed[(ppo, 'skyhook_on_off:tuned')]['wall_time_s']):.0f} s"
+    assert f"the tuned skyhook after {at(ppo, 'skyhook_on_off:tuned')} ({wall})" in text
+    assert not passed[("ppo_seed0", "skyhook_on_off:tuned")]["first_passed_at_timesteps"]
+    assert f"ends at {last[ppo]:.1f} (damping: {last['ppo_seed0']:.1f})" in text
+    assert passed[(sac, "passive")]["first_passed_at_timesteps"]
+    assert not passed[(sac, "passive:tuned")]["first_passed_at_timesteps"]
+    assert f"ends at {last[sac]:.1f} (damping: {last['sac_seed0']:.1f})" in text
+    for run in ("td3_force_seed0", "td3_seed0"):
+        assert not passed[(run, "passive")]["first_passed_at_timesteps"]
+    gradient = [f"{a}{m}_seed0" for a in ("ppo", "sac", "td3") for m in ("", "_force")]
+    lq = ("clipped_lqr:tuned", "clipped_lqg:tuned")
+    assert not any(passed[(run, law)]["first_passed_at_timesteps"] for run in gradient for law in lq)
+    linear = sorted({run for run, _ in passed if run.startswith("linear_")})
+    steps = [int(passed[(run, law)]["first_passed_at_timesteps"]) for run in linear for law in curves_laws()]
+    walls = [float(passed[(run, law)]["wall_time_s"]) for run in linear for law in curves_laws()]
+    assert len(linear) == 6 and len(steps) == 6 * len(curves_laws())
+    assert f"within {min(steps) / 1e6:.0f}-{max(steps) / 1e6:.0f} M steps ({min(walls):.0f}-{max(walls):.0f} s)" in text
+
+
+def curves_laws() -> tuple[str, ...]:
+    from suspension_gym.training import curves
+
+    return curves.LAWS

@@ -125,11 +125,14 @@ def test_a_ppo_runs_evaluations_are_timed_and_drawn(tmp_path):
 def test_the_recorded_curves_are_the_recorded_runs(tmp_path):
     """baselines/results/learning: the CSVs and the budgets table are what the command gives on
     the runs' records kept beside it (the laws' lines on today's code): a run of each algorithm
-    the CLI offers."""
+    the CLI offers with each action mode, and the force-action CMA-ES runs of a linear policy."""
     recorded = pathlib.Path(__file__).resolve().parents[2] / "baselines" / "results" / "learning"
     runs = sorted((recorded / "runs").iterdir())
     scratch = [f"{mode}_seed{seed}" for mode in ("full", "sensors") for seed in range(3)]
-    assert [run.name for run in runs] == sorted([*scratch, "ppo_seed0", "sac_seed0", "td3_seed0"])
-    assert curves.main([*map(str, runs), "--no-plot", "--out", str(tmp_path)]) == 0
+    gradient = [f"{algo}{mode}_seed0" for algo in ("ppo", "sac", "td3") for mode in ("", "_force")]
+    assert [run.name for run in runs] == sorted([*scratch, *gradient])
+    linear = sorted((recorded / "force").iterdir())
+    assert [run.name for run in linear] == [f"linear_{mode}_seed{seed}" for mode in ("full", "sensors") for seed in range(3)]
+    assert curves.main([*map(str, runs + linear), "--no-plot", "--out", str(tmp_path)]) == 0
     for name in ("learning_curves.csv", "learning_budgets.csv", "learning_budgets.md"):
         assert (tmp_path / name).read_text() == (recorded / name).read_text(), name

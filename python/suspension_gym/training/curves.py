@@ -12,6 +12,7 @@ import csv
 import dataclasses
 import json
 import pathlib
+import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -66,17 +67,27 @@ def read_run(directory: pathlib.Path, label: str | None = None) -> Run:
 
 def law_returns(runs: Sequence[Run], laws: Sequence[str] = LAWS) -> dict[str, float]:
     """Mean return of each law on the runs' validation episodes, which must be the same for
-    every run (the same env, keywords but the observation, and seeds)."""
+    every run (the same env, keywords but the agent's observation and action forms, and seeds)."""
 
     def episodes(run: Run) -> tuple[Any, ...]:
-        # The laws do not read the agent's observation: its mode does not change their returns.
-        return run.env_id, run.eval_seeds, {k: v for k, v in run.env_kwargs.items() if k != "observation_mode"}
+        return run.env_id, run.eval_seeds, law_env_kwargs(run)
 
     first = runs[0]
     for run in runs[1:]:
         if episodes(run) != episodes(first):
             raise ValueError(f"invalid runs: {run.label!r} validates on other episodes than {first.label!r}")
-    return {law: float(evaluate(law, first.env_id, first.env_kwargs, list(first.eval_seeds))["return"].mean()) for law in laws}
+    kwargs = law_env_kwargs(first)
+    return {law: float(evaluate(law, first.env_id, kwargs, list(first.eval_seeds))["return"].mean()) for law in laws}
+
+
+#: A run's keywords that shape only its agent's observation and actions: the laws read and act in
+#: their own forms, so these do not change the laws' returns.
+AGENT_FORM_KEYWORDS = ("observation_mode", "action_mode", "force_scale")
+
+
+def law_env_kwargs(run: Run) -> dict[str, Any]:
+    """The run's environment keywords without :data:`AGENT_FORM_KEYWORDS`: those of the episodes."""
+    return {k: v for k, v in run.env_kwargs.items() if k not in AGENT_FORM_KEYWORDS}
 
 
 def write_csv(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -> None:
@@ -150,12 +161,19 @@ def plot(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -> Non
     horizontal lines."""
     plt = plots.pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
-    # The runs in tab10's colours, the laws in shades of grey, darker for the better laws.
+    # The runs in tab10's colours, one per recipe (the label without its "_seed<k>"), a line style
+    # per seed of it; the laws in shades of grey, darker for the better laws.
     greys = plt.get_cmap("Greys")
     shades = {law: greys(0.35 + 0.6 * k / max(1, len(laws) - 1)) for k, law in enumerate(sorted(laws, key=laws.__getitem__))}
+    recipes = list(dict.fromkeys(re.sub(r"_seed\d+$", "", run.label) for run in runs))
+    styles, seen = [], {recipe: 0 for recipe in recipes}
+    for run in runs:
+        recipe = re.sub(r"_seed\d+$", "", run.label)
+        styles.append({"color": f"C{recipes.index(recipe) % 10}", "linestyle": ("-", "--", ":", "-.")[seen[recipe] % 4]})
+        seen[recipe] += 1
     for axis, index, xlabel in ((axes[0], 0, "env-steps"), (axes[1], 1, "wall time (s)")):
-        for k, run in enumerate(runs):
-            axis.plot([p[index] for p in run.points], [p[2] for p in run.points], marker=".", color=f"C{k % 10}", label=run.label)
+        for run, style in zip(runs, styles):
+            axis.plot([p[index] for p in run.points], [p[2] for p in run.points], marker=".", label=run.label, **style)
         for law, value in laws.items():
             axis.axhline(value, color=shades[law], linestyle="--", linewidth=1.2, label=law)
         # Logarithmic: the algorithms' budgets differ a hundredfold (CMA-ES's 340 M env-steps, PPO's 4 M).
@@ -171,7 +189,7 @@ def plot(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -> Non
         bottom = min(laws.values())
     margin = 0.05 * (top - bottom) or 1.0
     axes[0].set_ylim(bottom - margin, top + margin)
-    axes[1].legend(fontsize=8, loc="lower right")
+    axes[1].legend(fontsize=7, loc="lower right", ncol=2)
     fig.suptitle("Learning curves: validation return during training, the tuned laws as lines")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
