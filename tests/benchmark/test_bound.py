@@ -6,6 +6,7 @@ construction."""
 from __future__ import annotations
 
 import json
+import pathlib
 
 import gymnasium as gym
 import numpy as np
@@ -239,6 +240,19 @@ def test_a_policy_passed_in_is_a_start_and_bounds_it(short_bound):
     np.testing.assert_allclose(again["start_returns"]["replay"], result["return"], rtol=1e-12)
     assert np.all(again["return"] >= again["start_returns"]["replay"])
     assert again["best_start"] == ["replay", "replay"]
+
+
+def test_a_policy_acting_with_forces_is_no_start(short_bound):
+    """A force-mode agent's actions are no damping commands: it is left out of the starts, so the
+    bound is the one without it (the cached one: its key names the starts)."""
+    cache, result = short_bound
+    runs = pathlib.Path(__file__).resolve().parents[2] / "baselines" / "results" / "learning" / "force"
+    agent = benchmark.load_agent(runs / "linear_full_seed0")
+    assert agent.env_kwargs["action_mode"] == "force"
+    again = benchmark.clairvoyant_bound(HALF_CAR_ID, SHORT, [11, 12], start_policies=[agent], cache_dir=cache)
+    assert again["cached"].all()
+    np.testing.assert_array_equal(again["return"], result["return"])
+    assert np.isnan(again["start_returns"][f"agent:{agent.name}"]).all()
 
 
 def test_bounds_are_cached_and_checked(short_bound, tmp_path):

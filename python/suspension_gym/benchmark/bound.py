@@ -402,7 +402,11 @@ def add_starts(
     high: np.ndarray,
 ) -> None:
     """Add the recorded actions of an :func:`~suspension_gym.benchmark.evaluate` result (run with
-    ``record_actions=True``) as the start `name` of each seed, in the episode's action units."""
+    ``record_actions=True``) as the start `name` of each seed, in the episode's action units. A
+    policy acting with forces (``action_mode="force"``) gives no start: its actions are no
+    damping commands, which the clairvoyant episode takes."""
+    if result.get("action_mode", "damping") == "force":
+        return
     actions = result["actions"]
     for i in range(len(per_seed)):
         a = to_action_units(actions[i], bool(result["normalize_actions"]), normalized, low, high)
@@ -426,7 +430,8 @@ def clairvoyant_bound(
     action bounds maximising the return under exactly the environment's dynamics and reward,
     found by L-BFGS-B on the exact adjoint gradient from the recorded actions of every classical
     law and of `start_policies` (baseline names, policies with ``predict``, agents; or a dict
-    name -> policy). Non-convex, so a local optimum; never worse than the best start.
+    name -> policy; one acting with forces gives no start, its ``start_returns`` are NaN).
+    Non-convex, so a local optimum; never worse than the best start.
 
     Returns a dict: ``return`` (per seed), ``actions`` (seeds x steps x dampers, float32, in the
     environment's action units: replayed open-loop after ``reset(seed=s)`` they score

@@ -83,7 +83,11 @@ def compute_bounds(
             continue
         for condition in conditions:
             r = evaluate(name, suite.env_id, condition.env_kwargs, condition.seeds, record_actions=True)
-            recorded.setdefault(name, {})[condition.name] = {"actions": r["actions"], "normalize_actions": r["normalize_actions"]}
+            recorded.setdefault(name, {})[condition.name] = {
+                "actions": r["actions"],
+                "normalize_actions": r["normalize_actions"],
+                "action_mode": r["action_mode"],
+            }
 
     def starts_of(condition: Condition, names: Sequence[str]) -> list[dict[str, np.ndarray]]:
         env: Any = gym.make(suite.env_id, disable_env_checker=True, **condition.env_kwargs)

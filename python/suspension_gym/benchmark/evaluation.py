@@ -76,7 +76,8 @@ def evaluate(
     the first episode is also recorded at every physics step (``result["trace"]``). With
     ``record_actions=True`` the actions stepped are returned too: ``result["actions"]`` (seeds x
     steps x dampers, float32 as the environment takes them; NaN after a terminated episode's
-    end) and ``result["normalize_actions"]`` (whether they are in [-1, 1]).
+    end), ``result["normalize_actions"]`` (whether they are in [-1, 1]) and
+    ``result["action_mode"]`` (``"force"``: they are forces, not damping commands).
     """
     seeds = [int(s) for s in seeds]
     if not seeds:
@@ -120,6 +121,7 @@ def evaluate(
     if record_actions:
         result["actions"] = actions
         result["normalize_actions"] = bool(native.normalize_actions)
+        result["action_mode"] = str(native.action_mode)
     venv.close()
     return result
 
@@ -270,6 +272,7 @@ def run_suite(
             actions.setdefault(name, {})[condition.name] = {
                 "actions": r.pop("actions"),
                 "normalize_actions": r.pop("normalize_actions"),
+                "action_mode": r.pop("action_mode"),
             }
             for k, seed in enumerate(condition.seeds):
                 row = {
