@@ -78,6 +78,8 @@ def test_the_gap_closed_at_a_glance_is_the_recorded_one():
         "agent:cmaes_sensors_half_car": r"\(full observation\) and (\d+\.\d) % \(sensors\)",
         "agent:cmaes_residual_lqg_half_car": r"the residual sensor agent closes (\d+\.\d) %",
         "agent:cmaes_residual_lqr_half_car": r"residual full-observation agent (\d+\.\d) %",
+        "agent:cmaes_linear_force_full_half_car": r"the linear force-action agents (\d+\.\d) % \(full observation\)",
+        "agent:cmaes_linear_force_sensors_half_car": r"\(full observation\) and (\d+\.\d) % \(sensors\s+only\)",
     }
     for policy, pattern in claims.items():
         match = re.search(pattern, glance)
@@ -95,7 +97,9 @@ def test_the_results_at_a_glance_are_the_recorded_ones():
         "agent:cmaes_residual_lqr_half_car": re.search(r"residual agents \*\*(-?\d+\.\d)\*\*", glance),
         "agent:cmaes_residual_lqg_half_car": re.search(r"full observation\) and \*\*(-?\d+\.\d)\*\*", glance),
         "agent:cmaes_full_half_car": re.search(r"trained from\s+scratch .*? \*\*(-?\d+\.\d)\*\*", glance, flags=re.S),
-        "agent:cmaes_sensors_half_car": re.search(r"and \*\*(-?\d+\.\d)\*\* \(sensors\)", glance),
+        "agent:cmaes_sensors_half_car": re.search(r"and \*\*(-?\d+\.\d)\*\* \(sensors\);", glance),
+        "agent:cmaes_linear_force_full_half_car": re.search(r"\)\),\s+\*\*(-?\d+\.\d)\*\* \(full observation\)", glance),
+        "agent:cmaes_linear_force_sensors_half_car": re.search(r"and \*\*(-?\d+\.\d)\*\* \(sensors, ahead", glance),
         "clipped_lqr:tuned": re.search(r"tuned clipped LQR scores\s+(-\d+\.\d)", glance),
         "clipped_lqg:tuned": re.search(r"tuned clipped LQG (-\d+\.\d)", glance),
     }
@@ -105,6 +109,7 @@ def test_the_results_at_a_glance_are_the_recorded_ones():
     assert best == "agent:cmaes_full_half_car", best
     laws = [p for p in recorded if not p.startswith("agent:")]
     assert min(recorded[f"agent:cmaes_residual_{law}_half_car"] for law in ("lqr", "lqg")) > max(recorded[p] for p in laws)
+    assert recorded["agent:cmaes_linear_force_sensors_half_car"] > max(recorded[f"clipped_{k}:tuned"] for k in ("lqr", "lqg"))
     for law in ("hybrid_sh_gh_b", "passive", "mixed_sh_add", "clipped_lqr"):
         claims[law] = re.search(rf"`{law}`[^-\d]*(-\d+\.\d)", glance)
     for policy, match in claims.items():

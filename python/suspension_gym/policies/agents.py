@@ -19,14 +19,17 @@ from . import mlp, residual
 
 #: The shipped agents, directories of the package data's ``agents/``: the PPO agent trained from
 #: scratch on the sensors, the two CMA-ES residual agents, one on the clipped LQR (the full
-#: observation) and one on the clipped LQG (the sensors), and the two CMA-ES agents trained from
-#: scratch, on the full observation and on the sensors; see its README.md.
+#: observation) and one on the clipped LQG (the sensors), the two CMA-ES agents trained from
+#: scratch, on the full observation and on the sensors, and the two linear policies with force
+#: actions trained from scratch by CMA-ES, on each observation; see its README.md.
 SHIPPED_AGENTS = (
     pathlib.Path("ppo_half_car"),
     pathlib.Path("cmaes_residual_lqr_half_car"),
     pathlib.Path("cmaes_residual_lqg_half_car"),
     pathlib.Path("cmaes_full_half_car"),
     pathlib.Path("cmaes_sensors_half_car"),
+    pathlib.Path("cmaes_linear_force_full_half_car"),
+    pathlib.Path("cmaes_linear_force_sensors_half_car"),
 )
 
 
