@@ -52,6 +52,8 @@ def test_the_wheel_in_a_fresh_venv_runs_the_quick_benchmark_with_its_tuned_gains
     assert agents == ["ppo_half_car", "cmaes_residual_lqr_half_car", "cmaes_residual_lqg_half_car"] + [
         "cmaes_full_half_car",
         "cmaes_sensors_half_car",
+        "cmaes_linear_force_full_half_car",
+        "cmaes_linear_force_sensors_half_car",
     ]
     for agent in agents:
         assert f"'{agent}'" in run.stderr and str(package / "data" / "agents" / agent) in run.stderr

@@ -61,7 +61,7 @@ def assert_same(fast: dict, slow: dict) -> None:
     for key, values in slow.items():
         values, other = np.asarray(values), np.asarray(fast[key])
         assert values.dtype == other.dtype, key
-        assert np.array_equal(other, values, equal_nan=True), key
+        assert np.array_equal(other, values, equal_nan=values.dtype.kind in "fc"), key
 
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS.values()))
