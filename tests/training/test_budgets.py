@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from suspension_gym import HALF_CAR_ID, baselines, benchmark, data
+from suspension_gym.training import curves
 from suspension_gym.training.train import DEFAULT_ENV_KWARGS, EVAL_SEED
 
 DOC = pathlib.Path(__file__).resolve().parents[2] / "docs" / "training.md"
@@ -210,13 +211,7 @@ def test_what_force_actions_buy_is_the_recorded_budgets():
     lq = ("clipped_lqr:tuned", "clipped_lqg:tuned")
     assert not any(passed[(run, law)]["first_passed_at_timesteps"] for run in gradient for law in lq)
     linear = sorted({run for run, _ in passed if run.startswith("linear_")})
-    steps = [int(passed[(run, law)]["first_passed_at_timesteps"]) for run in linear for law in curves_laws()]
-    walls = [float(passed[(run, law)]["wall_time_s"]) for run in linear for law in curves_laws()]
-    assert len(linear) == 6 and len(steps) == 6 * len(curves_laws())
+    steps = [int(passed[(run, law)]["first_passed_at_timesteps"]) for run in linear for law in curves.LAWS]
+    walls = [float(passed[(run, law)]["wall_time_s"]) for run in linear for law in curves.LAWS]
+    assert len(linear) == 6 and len(steps) == 6 * len(curves.LAWS)
     assert f"within {min(steps) / 1e6:.0f}-{max(steps) / 1e6:.0f} M steps ({min(walls):.0f}-{max(walls):.0f} s)" in text
-
-
-def curves_laws() -> tuple[str, ...]:
-    from suspension_gym.training import curves
-
-    return curves.LAWS

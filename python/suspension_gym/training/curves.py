@@ -165,10 +165,10 @@ def plot(path: pathlib.Path, runs: Sequence[Run], laws: dict[str, float]) -> Non
     # per seed of it; the laws in shades of grey, darker for the better laws.
     greys = plt.get_cmap("Greys")
     shades = {law: greys(0.35 + 0.6 * k / max(1, len(laws) - 1)) for k, law in enumerate(sorted(laws, key=laws.__getitem__))}
-    recipes = list(dict.fromkeys(re.sub(r"_seed\d+$", "", run.label) for run in runs))
+    recipe_of_run = [re.sub(r"_seed\d+$", "", run.label) for run in runs]
+    recipes = list(dict.fromkeys(recipe_of_run))
     styles, seen = [], {recipe: 0 for recipe in recipes}
-    for run in runs:
-        recipe = re.sub(r"_seed\d+$", "", run.label)
+    for recipe in recipe_of_run:
         styles.append({"color": f"C{recipes.index(recipe) % 10}", "linestyle": ("-", "--", ":", "-.")[seen[recipe] % 4]})
         seen[recipe] += 1
     for axis, index, xlabel in ((axes[0], 0, "env-steps"), (axes[1], 1, "wall time (s)")):
