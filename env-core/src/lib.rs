@@ -6,8 +6,8 @@
 //!
 //! The modules: [`vehicle`] (what each model is made of, its equations of motion, parameters,
 //! dampers), `road` (ISO 8608 roads and the bump), `integrate` (the one RK4), `control` (the
-//! control laws, the clipped LQR, the baseline policies), `metrics`, `simulate`, `env` (the
-//! batched stepping engine), `rollout` (episodes under a policy, stepped in Rust) and
+//! control laws, the clipped LQR, the baseline policies, trained agents' networks), `metrics`,
+//! `simulate`, `env` (the batched stepping engine), `rollout` (episodes under a policy, stepped in Rust) and
 //! `keywords` (the keyword arguments of every entry point). The public API is the curated list
 //! below.
 
@@ -30,6 +30,7 @@ pub use control::lqg::{ClippedLqg, SensorModel, sensor_model_of, sensor_names};
 pub use control::lqr::{
     ClippedLqr, ClippedPreviewLqr, linear_model, linear_model_of, output_names,
 };
+pub use control::network::{Activation, DenseLayer, NetworkPolicy, NetworkShaping};
 pub use control::policy::{ObservationPolicy, PolicyLaw, PolicySetup, gain_names, law_constants};
 pub use control::{
     Controller, DamperConstants, DamperSignals, LAWS, Law, LawFamily, LawKind, LawNeeds,
@@ -55,6 +56,6 @@ pub use metrics::transmissibility;
 pub use nalgebra;
 pub use real::{Lanes, Real};
 pub use road::{Bump, Iso8608, IsoRoad, RoadSpec, SpectralWeighting, SynthScratch, road_key};
-pub use rollout::{EpisodeRecord, run_episodes};
+pub use rollout::{Actor, EpisodeRecord, run_episodes};
 pub use simulate::{SimulationConfig, SimulationResult, simulate};
 pub use vehicle::{DamperModel, ModelKind, ModelShape, VehicleParams};

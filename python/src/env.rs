@@ -12,12 +12,13 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use env_core::{
-    AnyEngine, AutoresetMode, EngineBuffers, EnvConfig, EnvKind, Seeds, StepBuffers, TRACE_FIELDS,
-    TRACE_WHEEL_FIELDS, new_engine, run_episodes,
+    Actor, AnyEngine, AutoresetMode, EngineBuffers, EnvConfig, EnvKind, Seeds, StepBuffers,
+    TRACE_FIELDS, TRACE_WHEEL_FIELDS, new_engine, run_episodes,
 };
 
 use crate::convert::{array, kwargs, model_kind, per_wheel, read_actions, read_seeds, value_error};
 use crate::facts::EnvFacts;
+use crate::network::NetworkPolicy;
 use crate::policy::Policy;
 
 /// Build the engine of `model` for an environment of `kind` from its keywords.
@@ -402,18 +403,22 @@ impl VectorEngine {
 
     /// Step every sub-environment, just reset to the observations `obs` (N x obs_dim float32,
     /// the last step's on return), until each has ended one episode, `policy` acting in Rust at
-    /// every step (`env_core::run_episodes`). Returns the episodes' returns (N), their values
-    /// (N x len(info_names)), the actions stepped (N x steps x n_dampers float32, NaN after a
-    /// row's end; None unless `record_actions`) and the last step's terminated and truncated
-    /// flags (N each).
-    #[pyo3(signature = (policy, obs, record_actions=false))]
-    #[allow(clippy::type_complexity)]
+    /// every step (`env_core::run_episodes`): a `Policy` (a law), or a `NetworkPolicy` (a
+    /// trained agent), which with `law` and `scale` corrects that law's commands (a residual
+    /// agent: clip(law + scale * network, -1, 1)). Returns the episodes' returns (N), their
+    /// values (N x len(info_names)), the actions stepped (N x steps x n_dampers float32, NaN
+    /// after a row's end; None unless `record_actions`) and the last step's terminated and
+    /// truncated flags (N each).
+    #[pyo3(signature = (policy, obs, record_actions=false, law=None, scale=None))]
+    #[allow(clippy::type_complexity, clippy::too_many_arguments)]
     fn run_episodes<'py>(
         &mut self,
         py: Python<'py>,
-        mut policy: PyRefMut<'_, Policy>,
+        policy: &Bound<'py, PyAny>,
         mut obs: PyReadwriteArray2<'_, f32>,
         record_actions: bool,
+        law: Option<PyRefMut<'_, Policy>>,
+        scale: Option<f64>,
     ) -> PyResult<(
         Bound<'py, PyArray1<f64>>,
         Bound<'py, PyArray2<f64>>,
@@ -424,9 +429,38 @@ impl VectorEngine {
         let obs = obs
             .as_slice_mut()
             .map_err(|_| PyValueError::new_err("invalid `obs`: must be a contiguous buffer"))?;
-        let (engine, law) = (&mut self.engine, policy.observation_policy());
+        let network = policy.cast::<NetworkPolicy>().ok().map(|n| n.get());
+        let own_law = policy.cast::<Policy>().ok();
+        // Checked before any borrow: `law` may be `policy` itself.
+        if (network.is_none() && (law.is_some() || scale.is_some()))
+            || (law.is_some() != scale.is_some())
+        {
+            return Err(PyValueError::new_err(
+                "invalid `law`: `law` and `scale` go together, with a NetworkPolicy as `policy` (a residual agent)",
+            ));
+        }
+        let mut own_law = own_law.map(|p| p.try_borrow_mut()).transpose()?;
+        let mut law = law;
+        let actor = match (own_law.as_mut(), network) {
+            (Some(p), _) => Actor::Law(p.observation_policy()),
+            (None, Some(network)) => match (law.as_mut(), scale) {
+                (Some(law), Some(scale)) => Actor::Residual {
+                    law: law.observation_policy(),
+                    network: network.network(),
+                    scale,
+                },
+                _ => Actor::Network(network.network()),
+            },
+            (None, None) => {
+                return Err(PyValueError::new_err(format!(
+                    "invalid `policy`: must be a suspension_gym._core.Policy or NetworkPolicy, got {}",
+                    policy.get_type().name()?
+                )));
+            }
+        };
+        let engine = &mut self.engine;
         let record = py
-            .detach(|| run_episodes(engine.as_mut(), law, obs, record_actions))
+            .detach(|| run_episodes(engine.as_mut(), actor, obs, record_actions))
             .map_err(value_error)?;
         let n = self.engine.n_envs();
         let width = self.engine.config().info_names().len();

@@ -3,7 +3,7 @@
 //! This file only registers; one file per concern: `convert` (Python <-> core values, errors),
 //! `bound` (the clairvoyant episode of the benchmark's bound), `facts` (an environment's facts, the
 //! observation layout, the model shapes, the law registry, the keyword tables, the vehicle
-//! parameters), `env` (the single and the vector engine), `policy` (the baseline policies),
+//! parameters), `env` (the single and the vector engine), `policy` (the baseline policies), `network` (a trained agent's network),
 //! `simulate`, `roads`, `lqr`, `lqg`. Every parameter is parsed and validated by the core; every
 //! core error becomes a `ValueError` (an unknown keyword a
 //! `suspension_gym.errors.UnexpectedKeywordError`, also a `TypeError`). Nothing here panics on bad
@@ -15,6 +15,7 @@ mod env;
 mod facts;
 mod lqg;
 mod lqr;
+mod network;
 mod policy;
 mod roads;
 mod simulate;
@@ -28,6 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<facts::EnvFacts>()?;
     m.add_class::<facts::ObservationLayout>()?;
     m.add_class::<policy::Policy>()?;
+    m.add_class::<network::NetworkPolicy>()?;
     m.add_class::<bound::ClairvoyantEpisode>()?;
     m.add_class::<bound::PreviewMpc>()?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;

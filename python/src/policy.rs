@@ -53,7 +53,7 @@ fn fact<'py, T: pyo3::conversion::FromPyObjectOwned<'py>>(
 }
 
 /// A float32 array of `observation` with `dim` columns: (rows or None for a single row).
-fn read_rows(
+pub(crate) fn read_rows(
     py: Python<'_>,
     observation: &Bound<'_, PyAny>,
     dim: usize,

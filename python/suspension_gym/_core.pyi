@@ -20,6 +20,7 @@ __all__ = [
     "EnvFacts",
     "ObservationLayout",
     "Policy",
+    "NetworkPolicy",
     "ClairvoyantEpisode",
     "PreviewMpc",
     "simulate",
@@ -247,12 +248,19 @@ class VectorEngine:
         """Step every sub-environment under ``actions`` (N x n_dampers), writing the results
         into the buffers; invalid actions raise ``ValueError`` and change nothing."""
     def run_episodes(
-        self, policy: Policy, obs: _F32, record_actions: bool = False
+        self,
+        policy: Policy | NetworkPolicy,
+        obs: _F32,
+        record_actions: bool = False,
+        law: Policy | None = None,
+        scale: float | None = None,
     ) -> tuple[_F64, _F64, _F32 | None, _Bool, _Bool]:
         """Step every sub-environment, just reset to ``obs`` (the last step's on return), until
-        each has ended one episode, ``policy`` acting in Rust: the returns (N), the episode
-        values (N x len(info_names)), the actions (N x steps x n_dampers, NaN after a row's
-        end; None unless ``record_actions``), the last step's terminated and truncated flags."""
+        each has ended one episode, ``policy`` acting in Rust (a law, or a network, which with
+        ``law`` and ``scale`` corrects the law: clip(law + scale * network, -1, 1)): the returns
+        (N), the episode values (N x len(info_names)), the actions (N x steps x n_dampers, NaN
+        after a row's end; None unless ``record_actions``), the last step's terminated and
+        truncated flags."""
     def set_trace(self, index: int | None = None) -> None:
         """Record sub-environment ``index`` at every physics step from now on (None to stop)."""
     def take_trace(self) -> dict[str, _F64]:
@@ -261,6 +269,35 @@ class VectorEngine:
         """The evolving state of every sub-environment (for pickling)."""
     def load_state(self, state: bytes) -> None:
         """Restore ``save_state`` bytes; ``ValueError`` (and no change) on a mismatch."""
+
+@final
+class NetworkPolicy:
+    """A trained agent's deterministic MLP policy (the ``policy.npz`` format), evaluated in f64."""
+
+    def __new__(
+        cls,
+        layers: list[tuple[_F64, _F64]],
+        activation: str,
+        squash: bool,
+        obs_mean: _F64,
+        obs_var: _F64,
+        clip_obs: float,
+        epsilon: float,
+        action_low: _F64,
+        action_high: _F64,
+    ) -> NetworkPolicy:
+        """``layers``: (weight (outputs, inputs), bias) float64 arrays, first to last;
+        ``activation``: ``"Tanh"``, ``"ReLU"`` or ``"Identity"`` between the layers; ``squash``:
+        tanh onto the action bounds (else clipped to them); the observation normalisation
+        ``clip((obs - obs_mean) / sqrt(obs_var + epsilon), ±clip_obs)``."""
+    def act(self, observation: Any) -> _F32:
+        """Actions for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``."""
+    @property
+    def obs_dim(self) -> int:
+        """Length of an observation."""
+    @property
+    def action_dim(self) -> int:
+        """Length of an action."""
 
 @final
 class Policy:

@@ -1,20 +1,25 @@
-"""`SemiActiveVectorEnv.run_episodes`: whole episodes under a baseline law stepped in Rust give
-bit for bit what the benchmark's Python loop (one `step` and one `predict` per control step)
-gives, in `benchmark.evaluate`'s results, for every law of every model at both gains, on the
-bump, with sensor noise and delay, the asymmetric damper, road preview and drawn roads; a policy
-of another env, an env not just reset and one that does not autoreset are refused, and change
-nothing."""
+"""`SemiActiveVectorEnv.run_episodes`: whole episodes under a baseline law or a trained agent's
+network stepped in Rust give bit for bit what the benchmark's Python loop (one `step` and one
+`predict` per control step) gives, in `benchmark.evaluate`'s results, for every law of every
+model at both gains, on the bump, with sensor noise and delay, the asymmetric damper, road
+preview and drawn roads, and for every shipped agent on its track (residual agents and force
+actions included); a policy of another env, an env not just reset and one that does not
+autoreset are refused, and change nothing."""
 
 from __future__ import annotations
+
+import dataclasses
+import pickle
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from suspension_gym import ENV_IDS, HALF_CAR_ID, baselines
+from suspension_gym import ENV_IDS, HALF_CAR_ID, baselines, tracks
 from suspension_gym.benchmark import evaluation
 from suspension_gym.benchmark.robustness import SENSOR_NOISE
+from suspension_gym.policies import agents, mlp
 
 
 def make(env_id: str, law: str, kwargs: dict, rows: int, gains: str = "thesis"):
@@ -146,3 +151,82 @@ def test_a_stateful_law_starts_every_call_afresh():
     first = venv.unwrapped.run_episodes(policy.native)["return"]
     venv.reset(seed=[1, 2, 3])
     assert np.array_equal(venv.unwrapped.run_episodes(policy.native)["return"], first)
+
+
+SHIPPED = [(name, agent) for name in tracks.NAMES for agent in tracks.get(name).agents]
+
+
+@pytest.mark.parametrize(("track", "agent"), SHIPPED, ids=[f"{t}-{a.name}" for t, a in SHIPPED])
+def test_every_shipped_agent_steps_the_python_loops_episodes(track, agent, monkeypatch):
+    """On its track's environment (the realistic one's payload drawn per episode), short
+    episodes of drawn roads."""
+    spec = tracks.get(track)
+    policy = agents.load_agent(agent)
+    kwargs = {**spec.env_kwargs, "road_class_choices": ["B", "D"], "speed_kmh_range": [40.0, 100.0], "episode_duration": 1.0}
+    venv = gym.make_vec(
+        spec.env_id, num_envs=2, vectorization_mode="vector_entry_point", **kwargs, **policy.env_kwargs_for(spec.env_id)
+    )
+    assert agents.native_form(agents.acting_in(policy, venv)) is not None
+    seeds = [5, 6, 7, 8]
+    fast = evaluation.evaluate(policy, spec.env_id, kwargs, seeds, record_actions=True)
+    with monkeypatch.context() as python:
+        python.setattr(evaluation, "native_form", lambda policy: None)
+        slow = evaluation.evaluate(policy, spec.env_id, kwargs, seeds, record_actions=True)
+    assert_same(fast, slow)
+    assert np.isfinite(fast["actions"]).all() and len(np.unique(fast["actions"])) > 10
+
+
+def test_an_agents_network_acts_as_its_policy_file_defines_it():
+    """``MlpPolicy.act`` (the network in Rust) against the format's formula in numpy, for a
+    squashed ReLU network, single rows and batches; it pickles; invalid fields are refused
+    naming the field."""
+    rng = np.random.default_rng(0)
+    layers = ((rng.normal(size=(5, 3)), rng.normal(size=5)), (rng.normal(size=(2, 5)), rng.normal(size=2)))
+    policy = mlp.MlpPolicy(
+        layers=layers,
+        activation="ReLU",
+        squash=True,
+        obs_mean=rng.normal(size=3),
+        obs_var=rng.uniform(0.5, 2.0, size=3),
+        clip_obs=2.0,
+        epsilon=1e-8,
+        action_low=np.array([300.0, 300.0]),
+        action_high=np.array([3000.0, 2500.0]),
+        algorithm="test",
+    )
+    obs = rng.normal(size=(50, 3)).astype(np.float32) * 3
+    x = np.clip((obs - policy.obs_mean) / np.sqrt(policy.obs_var + policy.epsilon), -2.0, 2.0)
+    x = np.maximum(x @ layers[0][0].T + layers[0][1], 0.0) @ layers[1][0].T + layers[1][1]
+    expected = (policy.action_low + (np.tanh(x) + 1.0) * 0.5 * (policy.action_high - policy.action_low)).astype(np.float32)
+    np.testing.assert_allclose(policy.act(obs), expected, rtol=1e-6)
+    assert policy.act(obs[0]).shape == (2,) and np.array_equal(policy.act(obs[0]), policy.act(obs)[0])
+    assert np.array_equal(pickle.loads(pickle.dumps(policy)).act(obs), policy.act(obs))
+    for field, value, message in (
+        ("activation", "GELU", "invalid `activation`: must be one of Tanh, ReLU, Identity"),
+        ("obs_var", -np.ones(3), "invalid `obs_var`"),
+        ("action_low", np.array([3500.0, 300.0]), "invalid `action_low`: must be finite and at most action_high"),
+        ("layers", (layers[0],), "invalid `action_low`: the bounds must have one entry per output of the last layer"),
+        ("layers", (layers[0], (layers[1][0].T, layers[1][1])), "invalid `layers\\[1\\]`"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            dataclasses.replace(policy, **{field: value})
+    with pytest.raises(ValueError, match="invalid `observation`: must have shape \\(3,\\) or \\(N, 3\\)"):
+        policy.act(np.zeros(4))
+
+
+def test_a_network_of_another_env_and_misused_residual_keywords_are_refused_and_change_nothing():
+    agent = agents.load_agent(tracks.get("ideal").agents[0])
+    venv = gym.make_vec(HALF_CAR_ID, num_envs=2, vectorization_mode="vector_entry_point", observation_mode="full")
+    native = venv.unwrapped
+    venv.reset(seed=0)
+    state = native.state(0)
+    law = baselines.make("skyhook_on_off", venv)
+    for call, message in (
+        (lambda: native.run_episodes(agent.network.native), "invalid `policy`: is a network of 12 observations and 2 actions"),
+        (lambda: native.run_episodes(law.native, law=law.native, scale=0.5), "invalid `law`: `law` and `scale` go together"),
+        (lambda: native.run_episodes(agent.network.native, scale=0.5), "invalid `law`"),
+        (lambda: native.run_episodes(object()), "invalid `policy`: must be a suspension_gym._core.Policy or NetworkPolicy"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+        assert np.array_equal(native.state(0), state)

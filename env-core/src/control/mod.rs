@@ -10,6 +10,7 @@ pub mod design;
 mod laws;
 pub mod lqg;
 pub mod lqr;
+pub mod network;
 pub mod policy;
 
 pub use laws::{LAWS, Law, LawFamily, LawKind, LawNeeds, LawParameter, LawSpec, law_spec};

@@ -630,14 +630,26 @@ fn run_episodes_steps_rows_that_ended_early_on_without_counting_them() {
     let mut obs = vec![0.0; 3 * config.obs_dim()];
     let mut clean = make_engine(config.clone(), 3, 1, 0);
     clean.reset(Seeds::Base(0), None, &mut obs).unwrap();
-    let reference = crate::run_episodes(clean.as_mut(), &mut policy, &mut obs, true).unwrap();
+    let reference = crate::run_episodes(
+        clean.as_mut(),
+        crate::Actor::Law(&mut policy),
+        &mut obs,
+        true,
+    )
+    .unwrap();
     // Sub-environment 1 blows up at the first step (see the test above), ends there, is reset
     // by the next step and stepped on until the others end.
     let mut typed = Engine::<2, 8>::new(config.clone(), 3, 1, 0).unwrap();
     typed.reset(Seeds::Base(0), None, &mut obs).unwrap();
     typed.chunks[0].state[1].set_lane(1, f64::NAN);
     let mut broken: AnyEngine = Box::new(typed);
-    let record = crate::run_episodes(broken.as_mut(), &mut policy, &mut obs, true).unwrap();
+    let record = crate::run_episodes(
+        broken.as_mut(),
+        crate::Actor::Law(&mut policy),
+        &mut obs,
+        true,
+    )
+    .unwrap();
     let steps = config.episode_steps;
     assert_eq!((record.steps, reference.steps), (steps, steps));
     assert_eq!(record.returns[1], NON_FINITE_PENALTY);
@@ -657,6 +669,144 @@ fn run_episodes_steps_rows_that_ended_early_on_without_counting_them() {
     assert!(ended[..2].iter().all(|a| a.is_finite()) && ended[2..].iter().all(|a| a.is_nan()));
     assert_eq!(row(&record, 0), row(&reference, 0));
     assert!(!record.terminated[1] && record.truncated[0] && record.truncated[2]);
+}
+
+/// A network acts in `run_episodes` as in a loop that steps the engine with its actions; a
+/// residual agent whose corrections are zero sends the law's commands, and one whose
+/// corrections are large sends them clipped to [-1, 1].
+#[test]
+fn run_episodes_steps_networks_and_residual_agents_as_a_loop_of_steps_does() {
+    use crate::control::network::{Activation, DenseLayer, NetworkPolicy, NetworkShaping};
+    use crate::control::policy::ObservationPolicy;
+    use crate::control::{Controller, Law};
+    let normalised = vec![("normalize_actions".to_string(), config::Value::Bool(true))];
+    let config = settings(normalised, AutoresetMode::NextStep);
+    let (dim, dampers, n) = (config.obs_dim(), config.n_dampers(), 3);
+    let network = |weight: f64| {
+        let layers = vec![
+            DenseLayer {
+                weight: (0..4 * dim)
+                    .map(|k| weight * ((k % 7) as f64 - 3.0))
+                    .collect(),
+                bias: vec![0.1, -0.2, 0.3, 0.0],
+            },
+            DenseLayer {
+                weight: (0..dampers * 4)
+                    .map(|k| weight * (k as f64 - 3.5))
+                    .collect(),
+                bias: vec![0.05; dampers],
+            },
+        ];
+        let shaping = NetworkShaping {
+            activation: Activation::Tanh,
+            squash: true,
+            obs_mean: vec![0.01; dim],
+            obs_var: vec![0.5; dim],
+            clip_obs: 10.0,
+            epsilon: 1e-8,
+            action_low: vec![-1.0; dampers],
+            action_high: vec![1.0; dampers],
+        };
+        NetworkPolicy::new(layers, shaping).unwrap()
+    };
+    let agent = network(0.3);
+    let mut obs = vec![0.0; n * dim];
+    let mut engine = make_engine(config.clone(), n, 1, 0);
+    engine.reset(Seeds::Base(0), None, &mut obs).unwrap();
+    let record = crate::run_episodes(
+        engine.as_mut(),
+        crate::Actor::Network(&agent),
+        &mut obs,
+        true,
+    )
+    .unwrap();
+    let mut reference = make_engine(config.clone(), n, 1, 0);
+    let mut buffers = Buffers::new(&config, n);
+    reference
+        .reset(Seeds::Base(0), None, &mut buffers.obs)
+        .unwrap();
+    let (mut actions, mut returns) = (vec![0.0f32; n * dampers], vec![0.0; n]);
+    let mut stepped = vec![Vec::new(); n];
+    for _ in 0..record.steps {
+        agent.act(&buffers.obs, &mut actions).unwrap();
+        for i in 0..n {
+            stepped[i].extend_from_slice(&actions[i * dampers..(i + 1) * dampers]);
+        }
+        buffers.step(&mut reference, &actions).unwrap();
+        for i in 0..n {
+            returns[i] += buffers.reward[i];
+        }
+    }
+    assert_eq!(record.returns, returns);
+    assert_eq!(record.actions, stepped.concat());
+    assert!(record.actions.iter().any(|&a| a != record.actions[0]));
+
+    let names = config.observation_layout().names();
+    let law = || Controller::Law(Law::from_name("skyhook_continuous", &[]).unwrap());
+    let mut policy = ObservationPolicy::new(law(), &config.params, &names, true).unwrap();
+    let run = |actor: crate::Actor<'_>| {
+        let mut engine = make_engine(config.clone(), n, 1, 0);
+        let mut obs = vec![0.0; n * dim];
+        engine.reset(Seeds::Base(0), None, &mut obs).unwrap();
+        crate::run_episodes(engine.as_mut(), actor, &mut obs, true).unwrap()
+    };
+    let alone = run(crate::Actor::Law(&mut policy));
+    let zero = network(0.0);
+    let corrected = run(crate::Actor::Residual {
+        law: &mut policy,
+        network: &zero,
+        scale: 0.5,
+    });
+    // The zero network's outputs are tanh(tanh(0.05)) squashed: not exactly zero, so compare
+    // with the law's commands shifted by that correction.
+    let mut shift = [0.0f32; 2];
+    zero.act(&vec![0.0; dim], &mut shift[..dampers]).unwrap();
+    for (c, a) in corrected.actions.iter().zip(&alone.actions).take(dampers) {
+        assert_eq!(
+            *c,
+            (f64::from(*a) + 0.5 * f64::from(shift[0])).clamp(-1.0, 1.0) as f32
+        );
+    }
+    let strong = network(50.0);
+    let clipped = run(crate::Actor::Residual {
+        law: &mut policy,
+        network: &strong,
+        scale: 2.0,
+    });
+    assert!(clipped.actions.iter().all(|a| (-1.0..=1.0).contains(a)));
+    assert!(clipped.actions.iter().any(|&a| a == 1.0 || a == -1.0));
+    let refused = |actor: crate::Actor<'_>| {
+        let mut engine = make_engine(config.clone(), n, 1, 0);
+        let mut obs = vec![0.0; n * dim];
+        engine.reset(Seeds::Base(0), None, &mut obs).unwrap();
+        crate::run_episodes(engine.as_mut(), actor, &mut obs, false)
+            .unwrap_err()
+            .name
+    };
+    assert_eq!(
+        refused(crate::Actor::Residual {
+            law: &mut policy,
+            network: &zero,
+            scale: 3.0
+        }),
+        "scale"
+    );
+    let short = NetworkShaping {
+        activation: Activation::Identity,
+        squash: false,
+        obs_mean: vec![0.0; dim - 1],
+        obs_var: vec![1.0; dim - 1],
+        clip_obs: f64::INFINITY,
+        epsilon: 0.0,
+        action_low: vec![-1.0; dampers],
+        action_high: vec![1.0; dampers],
+    };
+    let layers = vec![DenseLayer {
+        weight: vec![0.0; dampers * (dim - 1)],
+        bias: vec![0.0; dampers],
+    }];
+    let small = NetworkPolicy::new(layers, short).unwrap();
+    assert_eq!(refused(crate::Actor::Network(&small)), "policy");
 }
 
 /// The force mode's settings (its actions normalised).

@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import _core, data
 from ..policies import baselines
-from ..policies.agents import AgentPolicy, acting_in
+from ..policies.agents import AgentPolicy, acting_in, native_form
 from .suite import TUNED_SUFFIX, Suite
 
 
@@ -108,10 +108,12 @@ def evaluate(
 
     native = venv.unwrapped
     result: dict[str, Any] = {}
-    if type(policy) is baselines.Policy and not native.facts.parameter_names:
-        # The law steps the episodes in Rust, the same arithmetic as the loop below. (With
-        # param_ranges the loop also collects the draws of episodes begun after an early end.)
-        result.update(native.run_episodes(policy.native, record_actions))
+    in_rust = native_form(policy)
+    if in_rust is not None:
+        # A law or a policy.npz agent steps the episodes in Rust, the same arithmetic as the
+        # loop below.
+        rust_policy, keywords = in_rust
+        result.update(native.run_episodes(rust_policy, record_actions, **keywords))
         actions = result.pop("actions", None)
     else:
         result.update(run_episodes(venv, obs, lambda o: policy.predict(o)[0], record if record_actions else None))

@@ -155,16 +155,24 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
         reset = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask.copy()
         return (self._obs.copy() if self.copy else self._obs), self._parameter_infos(reset)
 
-    def run_episodes(self, policy: _core.Policy, record_actions: bool = False) -> dict[str, np.ndarray]:
+    def run_episodes(
+        self,
+        policy: _core.Policy | _core.NetworkPolicy,
+        record_actions: bool = False,
+        law: _core.Policy | None = None,
+        scale: float | None = None,
+    ) -> dict[str, np.ndarray]:
         """Step every sub-environment from its observation after a reset until each has ended
-        one episode, the native ``policy`` (``suspension_gym.baselines.Policy.native``) acting
-        in Rust at every step, with no Python call per step. Returns ``{<info name>: ...,
-        "return": ...}``, one value per row (the episode's values at its end), and with
-        ``record_actions`` also ``"actions"`` (rows x steps x dampers, float32, NaN after a
-        row's episode ended). The rows that end early are stepped on (they autoreset) until the
-        last ends; step or reset as usual afterwards. ValueError, and nothing changes, if a
-        sub-environment was stepped since the last reset, with ``autoreset_mode`` DISABLED, or
-        for a policy made for another observation or action scale."""
+        one episode, the native ``policy`` acting in Rust at every step, with no Python call per
+        step: a law (``suspension_gym.baselines.Policy.native``), or a trained agent's network
+        (``MlpPolicy.native``), which with ``law`` and ``scale`` corrects that law's commands as
+        a residual agent does. Returns ``{<info name>: ..., "return": ...}``, one value per row
+        (the episode's values at its end), and with ``record_actions`` also ``"actions"`` (rows
+        x steps x dampers, float32, NaN after a row's episode ended). The rows that end early
+        are stepped on (they autoreset) until the last ends; step or reset as usual afterwards.
+        ValueError, and nothing changes, if a sub-environment was stepped since the last reset,
+        with ``autoreset_mode`` DISABLED, or for a policy made for another observation or
+        action scale."""
         if not self._just_reset:
             raise ValueError("invalid call: run_episodes needs every sub-environment just reset; call reset() first")
         if self.autoreset_mode == AutoresetMode.DISABLED:
@@ -172,7 +180,7 @@ class SemiActiveVectorEnv(EngineAttributes, gym.vector.VectorEnv):
                 "invalid `autoreset_mode`: run_episodes steps the rows that ended until the last ends, "
                 "which needs NEXT_STEP or SAME_STEP, got DISABLED"
             )
-        returns, infos, actions, terminated, truncated = self._core.run_episodes(policy, self._obs, record_actions)
+        returns, infos, actions, terminated, truncated = self._core.run_episodes(policy, self._obs, record_actions, law, scale)
         self._just_reset = False
         self._terminations[:], self._truncations[:] = terminated, truncated
         self._ended = terminated | truncated

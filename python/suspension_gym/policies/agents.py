@@ -14,8 +14,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .. import MODEL_NAMES, data, extras
-from . import mlp, residual
+from .. import MODEL_NAMES, _core, data, extras
+from . import baselines, mlp, residual
 
 #: The shipped agents, directories of the package data's ``agents/``: the PPO agent trained from
 #: scratch on the sensors, the two CMA-ES residual agents, one on the clipped LQR (the full
@@ -229,6 +229,11 @@ class AgentPolicy:
         assert self._mlp is not None  # an agent is loaded from a model.zip (SB3) or a policy.npz
         return self._mlp.act(obs), None
 
+    @property
+    def network(self) -> mlp.MlpPolicy | None:
+        """The network of an agent loaded from a ``policy.npz`` (None for an SB3 model)."""
+        return self._mlp
+
     def __repr__(self) -> str:
         return f"AgentPolicy({self.name!r}, {self.algorithm or 'unknown algorithm'}, {self.path})"
 
@@ -237,6 +242,25 @@ def acting_in(policy: Any, env: Any) -> Any:
     """`policy` acting in `env`: a trained agent bound to it (:meth:`AgentPolicy.bind`), any
     other policy as it is."""
     return policy.bind(env) if isinstance(policy, AgentPolicy) else policy
+
+
+def native_form(policy: Any) -> tuple[_core.Policy | _core.NetworkPolicy, dict[str, Any]] | None:
+    """What the native vector env's ``run_episodes`` steps for `policy` (as :func:`acting_in`
+    gives it): the Rust policy and the keywords that go with it (a residual agent's law and
+    scale), the same actions as its ``predict``; None for a policy that acts in Python only
+    (an SB3 model, anything else with a ``predict``)."""
+    if type(policy) is baselines.Policy:
+        return policy.native, {}
+    if isinstance(policy, AgentPolicy) and policy.residual is None and policy.network is not None:
+        return policy.network.native, {}
+    if (
+        isinstance(policy, residual.ResidualPolicy)
+        and isinstance(policy.agent, _Corrections)
+        and policy.agent.agent.network is not None
+        and type(policy.law) is baselines.Policy
+    ):
+        return policy.agent.agent.network.native, {"law": policy.law.native, "scale": policy.spec.scale}
+    return None
 
 
 class _Corrections:

@@ -1,24 +1,23 @@
 """The ``policy.npz`` format: a trained agent's deterministic policy as plain numpy arrays, so that
-evaluating it needs no torch. This module is its one owner: :func:`write` (used by
-:mod:`suspension_gym.train`) and :func:`read` (used by :func:`suspension_gym.benchmark.load_agent`).
-Reference: docs/training.md, "The exported policy file"."""
+evaluating it needs no torch (the network is evaluated in Rust, ``_core.NetworkPolicy``). This
+module is its one owner: :func:`write` (used by :mod:`suspension_gym.train`) and :func:`read`
+(used by :func:`suspension_gym.benchmark.load_agent`). Reference: docs/training.md, "The
+exported policy file"."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
 import pathlib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-#: The hidden-layer activations the format supports.
-ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-    "Tanh": np.tanh,
-    "ReLU": lambda x: np.maximum(x, 0.0),
-    "Identity": lambda x: x,
-}
+from .. import _core
+
+#: The hidden-layer activations the format supports (torch's module names).
+ACTIVATIONS = ("Tanh", "ReLU", "Identity")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +42,34 @@ class MlpPolicy:
     algorithm: str
     #: A residual agent's law (:meth:`suspension_gym.residual.ResidualSpec.to_dict`), else None.
     residual: dict[str, Any] | None = None
+    #: The network in Rust (built from the fields; ValueError naming the field that is invalid).
+    native: _core.NetworkPolicy = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "native", self._native())
+
+    def _native(self) -> _core.NetworkPolicy:
+        def f64(values: Any) -> np.ndarray:
+            return np.ascontiguousarray(values, dtype=np.float64)
+
+        return _core.NetworkPolicy(
+            [(f64(weight), f64(bias)) for weight, bias in self.layers],
+            self.activation,
+            bool(self.squash),
+            f64(self.obs_mean),
+            f64(self.obs_var),
+            float(self.clip_obs),
+            float(self.epsilon),
+            f64(self.action_low),
+            f64(self.action_high),
+        )
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "native"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        object.__setattr__(self, "native", self._native())
 
     @property
     def observation_dim(self) -> int:
@@ -50,17 +77,12 @@ class MlpPolicy:
         return int(self.obs_mean.shape[0])
 
     def act(self, observation: Any) -> np.ndarray:
-        """Actions (float32) for ``(obs_dim,)`` or ``(N, obs_dim)`` observations."""
-        obs = np.asarray(observation, dtype=np.float64)
-        x = np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon), -self.clip_obs, self.clip_obs)
-        activation = ACTIVATIONS[self.activation]
-        for i, (weight, bias) in enumerate(self.layers):
-            x = x @ weight.T + bias
-            if i + 1 < len(self.layers):
-                x = activation(x)
-        if self.squash:
-            x = self.action_low + (np.tanh(x) + 1.0) * 0.5 * (self.action_high - self.action_low)
-        return np.clip(x, self.action_low, self.action_high).astype(np.float32)
+        """Actions (float32) for ``(obs_dim,)`` or ``(N, obs_dim)`` observations (read as float32,
+        as the environments give them). In f64: ``x = clip((obs - obs_mean) / sqrt(obs_var +
+        epsilon), ±clip_obs)``, each layer ``x = x @ weight.T + bias`` with the activation
+        between layers, then ``action_low + (tanh(x) + 1) / 2 * (action_high - action_low)`` if
+        squashed, clipped to the action bounds."""
+        return self.native.act(observation)
 
 
 def write(path: pathlib.Path | str, policy: MlpPolicy) -> None:
