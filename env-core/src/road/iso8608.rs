@@ -17,7 +17,7 @@
 //! is the same sum with Gd(n0) = 2^(2k-1) * 1e-6 (the class upper limits), see
 //! [`Iso8608::thesis_k`].
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use realfft::num_complex::Complex;
 use realfft::{ComplexToReal, RealFftPlanner};
@@ -495,6 +495,52 @@ impl TrackCoherence {
     }
 }
 
+/// Per bin of `block`, the coherence of the tracks and sqrt(1 - coherence^2). The isotropic
+/// coherence costs hundreds of transcendental calls per bin (`bessel_k`; about 30 ms per block
+/// of 8192 samples), and every full-car environment built asks for the same few tables, so the
+/// last [`COHERENCE_TABLES_KEPT`] tables are kept for the process: the same values, computed once.
+fn coherence_table(coherence: TrackCoherence, block: &Synthesizer) -> (Arc<[f64]>, Arc<[f64]>) {
+    type Key = (u8, u64, u64, u64, usize);
+    type Table = (Key, Arc<[f64]>, Arc<[f64]>);
+    static KEPT: Mutex<Vec<Table>> = Mutex::new(Vec::new());
+    let waviness = block.spec.waviness;
+    let (kind, separation) = match coherence {
+        TrackCoherence::Isotropic { separation } => (0, separation),
+        TrackCoherence::Identical => (1, 0.0),
+        TrackCoherence::Independent => (2, 0.0),
+    };
+    let key: Key = (
+        kind,
+        separation.to_bits(),
+        waviness.to_bits(),
+        block.dx().to_bits(),
+        block.n_samples(),
+    );
+    // A poisoned lock only means another thread panicked while holding it: the tables it holds
+    // are whole (each is pushed complete), so use them.
+    let lookup = |kept: &Vec<Table>| {
+        kept.iter()
+            .find(|(k, _, _)| *k == key)
+            .map(|(_, rho, independence)| (rho.clone(), independence.clone()))
+    };
+    if let Some(found) = lookup(&KEPT.lock().unwrap_or_else(|e| e.into_inner())) {
+        return found;
+    }
+    let rho: Arc<[f64]> = (0..block.bins())
+        .map(|i| coherence.at(block.bin_frequency(i), waviness))
+        .collect();
+    let independence: Arc<[f64]> = rho.iter().map(|r| (1.0 - r * r).max(0.0).sqrt()).collect();
+    let mut kept = KEPT.lock().unwrap_or_else(|e| e.into_inner());
+    if kept.len() >= COHERENCE_TABLES_KEPT {
+        kept.remove(0);
+    }
+    kept.push((key, rho.clone(), independence.clone()));
+    (rho, independence)
+}
+
+/// How many coherence tables [`coherence_table`] keeps.
+const COHERENCE_TABLES_KEPT: usize = 8;
+
 /// The modified Bessel function of the second kind K_v(x), x > 0, by the trapezoidal rule on
 /// its integral representation `K_v(x) = int_0^inf exp(-x cosh t) cosh(v t) dt` (DLMF 10.32.9),
 /// whose integrand decays double-exponentially, so the rule converges exponentially fast; a
@@ -597,12 +643,8 @@ impl IsoRoad {
         if let TrackCoherence::Isotropic { separation } = coherence {
             require_positive("track_width_front", separation)?;
         }
-        let waviness = self.block.spec.waviness;
-        let rho: Vec<f64> = (0..self.block.bins())
-            .map(|i| coherence.at(self.block.bin_frequency(i), waviness))
-            .collect();
-        let independence = rho.iter().map(|r| (1.0 - r * r).max(0.0).sqrt()).collect();
-        self.tracks = Some((coherence, rho, independence));
+        let (rho, independence) = coherence_table(coherence, &self.block);
+        self.tracks = Some((coherence, rho.to_vec(), independence.to_vec()));
         Ok(self)
     }
 
@@ -926,6 +968,46 @@ mod tests {
             low *= 2.0;
         }
         out
+    }
+
+    #[test]
+    fn the_kept_coherence_tables_are_the_computed_ones_for_each_road_shape() {
+        let spec = Iso8608::class("C").unwrap();
+        for (separation, dx) in [(1.5, 0.05), (1.6, 0.05), (1.5, 0.1), (1.5, 0.05)] {
+            let coherence = TrackCoherence::Isotropic { separation };
+            let road = IsoRoad::new(spec, dx, "road_dx")
+                .unwrap()
+                .with_second_track(coherence)
+                .unwrap();
+            let (_, rho, independence) = road.tracks.as_ref().unwrap();
+            for (i, (r, q)) in rho.iter().zip(independence).enumerate() {
+                let expected = coherence.at(road.block.bin_frequency(i), spec.waviness);
+                assert_eq!(
+                    (*r, *q),
+                    (expected, (1.0 - expected * expected).max(0.0).sqrt())
+                );
+            }
+            assert!(rho[1] > 0.99 && rho[rho.len() - 1] < 0.01);
+        }
+        for coherence in [TrackCoherence::Identical, TrackCoherence::Independent] {
+            let road = IsoRoad::new(spec, 0.05, "road_dx")
+                .unwrap()
+                .with_second_track(coherence)
+                .unwrap();
+            let expected = if coherence == TrackCoherence::Identical {
+                1.0
+            } else {
+                0.0
+            };
+            assert!(
+                road.tracks
+                    .as_ref()
+                    .unwrap()
+                    .1
+                    .iter()
+                    .all(|&r| r == expected)
+            );
+        }
     }
 
     #[test]
