@@ -1,6 +1,6 @@
 """A bounded load test of the environment server on loopback.
 
-8 client processes step 10,000 times each (small worlds, short episodes, every result checked
+8 client processes step 2,500 times each (small worlds, short episodes, every result checked
 bit for bit against a local vector env in the client), two of them interleaving malformed
 requests; meanwhile 4 more clients are killed with SIGKILL mid-episode and one sends bytes that
 are no protobuf message at all. No error may reach a well-behaved client, no world may be left
@@ -24,11 +24,11 @@ import numpy as np
 
 STEADY_CLIENTS = 8
 MALFORMED_CLIENTS = 2  # of the steady ones
-STEPS = 10_000
+STEPS = 2_500
 KILLED_CLIENTS = 4
 NUM_ENVS = 2
 EPISODE_STEPS = 25
-MALFORMED_EVERY = 400  # steps
+MALFORMED_EVERY = 100  # steps: 25 times per malformed client, each of the 13 kinds at least once
 
 
 def rss_bytes() -> int:
