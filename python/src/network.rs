@@ -76,13 +76,13 @@ impl NetworkPolicy {
     }
 
     /// Actions for one observation (obs_dim,) -> (action_dim,) or a batch (N, obs_dim) ->
-    /// (N, action_dim), float32.
+    /// (N, action_dim), float32; the observations are read as float64.
     fn act<'py>(
         &self,
         py: Python<'py>,
         observation: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let mut obs = Vec::new();
+        let mut obs: Vec<f64> = Vec::new();
         let rows = read_rows(py, observation, self.inner.obs_dim(), &mut obs)?;
         let width = self.inner.action_dim();
         let mut out = vec![0.0f32; rows.unwrap_or(1) * width];

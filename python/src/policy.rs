@@ -52,23 +52,29 @@ fn fact<'py, T: pyo3::conversion::FromPyObjectOwned<'py>>(
     })
 }
 
-/// A float32 array of `observation` with `dim` columns: (rows or None for a single row).
-pub(crate) fn read_rows(
+/// The values of `observation` as an array of `T` (float32 or float64) with `dim` columns, into
+/// `into`: (rows or None for a single row).
+pub(crate) fn read_rows<T: numpy::Element + Copy>(
     py: Python<'_>,
     observation: &Bound<'_, PyAny>,
     dim: usize,
-    into: &mut Vec<f32>,
+    into: &mut Vec<T>,
 ) -> PyResult<Option<usize>> {
     let numpy = PyModule::import(py, "numpy")?;
+    let dtype = if std::mem::size_of::<T>() == 8 {
+        "float64"
+    } else {
+        "float32"
+    };
     let array = numpy
-        .call_method1("asarray", (observation, "float32"))
+        .call_method1("asarray", (observation, dtype))
         .map_err(|e| {
             PyValueError::new_err(format!(
                 "invalid `observation`: must be an array of numbers ({e})"
             ))
         })?;
     let array = array
-        .cast::<PyArrayDyn<f32>>()
+        .cast::<PyArrayDyn<T>>()
         .map_err(|_| PyValueError::new_err("invalid `observation`: must be an array of numbers"))?;
     let shape = array.shape().to_vec();
     let rows = match shape.as_slice() {

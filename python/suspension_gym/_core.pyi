@@ -291,7 +291,8 @@ class NetworkPolicy:
         tanh onto the action bounds (else clipped to them); the observation normalisation
         ``clip((obs - obs_mean) / sqrt(obs_var + epsilon), ±clip_obs)``."""
     def act(self, observation: Any) -> _F32:
-        """Actions for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``."""
+        """Actions for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``, read as
+        float64."""
     @property
     def obs_dim(self) -> int:
         """Length of an observation."""

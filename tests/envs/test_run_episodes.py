@@ -198,7 +198,9 @@ def test_an_agents_network_acts_as_its_policy_file_defines_it():
     x = np.clip((obs - policy.obs_mean) / np.sqrt(policy.obs_var + policy.epsilon), -2.0, 2.0)
     x = np.maximum(x @ layers[0][0].T + layers[0][1], 0.0) @ layers[1][0].T + layers[1][1]
     expected = (policy.action_low + (np.tanh(x) + 1.0) * 0.5 * (policy.action_high - policy.action_low)).astype(np.float32)
-    np.testing.assert_allclose(policy.act(obs), expected, rtol=1e-6)
+    assert np.array_equal(policy.act(obs), expected)
+    relu_nan = dataclasses.replace(policy, obs_mean=np.zeros(3), obs_var=np.ones(3), epsilon=0.0, clip_obs=np.inf)
+    assert np.isnan(relu_nan.act(np.array([np.nan, 0.0, 0.0]))).all()  # as numpy's maximum keeps NaN
     assert policy.act(obs[0]).shape == (2,) and np.array_equal(policy.act(obs[0]), policy.act(obs)[0])
     assert np.array_equal(pickle.loads(pickle.dumps(policy)).act(obs), policy.act(obs))
     for field, value, message in (
@@ -212,6 +214,35 @@ def test_an_agents_network_acts_as_its_policy_file_defines_it():
             dataclasses.replace(policy, **{field: value})
     with pytest.raises(ValueError, match="invalid `observation`: must have shape \\(3,\\) or \\(N, 3\\)"):
         policy.act(np.zeros(4))
+
+
+def numpy_formula(policy: mlp.MlpPolicy, obs: np.ndarray) -> np.ndarray:
+    """The policy.npz format's actions in numpy (what ``MlpPolicy.act`` computed before it was
+    evaluated in Rust)."""
+    x = np.clip(
+        (np.asarray(obs, dtype=np.float64) - policy.obs_mean) / np.sqrt(policy.obs_var + policy.epsilon),
+        -policy.clip_obs,
+        policy.clip_obs,
+    )
+    activation = {"Tanh": np.tanh, "ReLU": lambda v: np.maximum(v, 0.0), "Identity": lambda v: v}[policy.activation]
+    for i, (weight, bias) in enumerate(policy.layers):
+        x = x @ weight.T + bias
+        if i + 1 < len(policy.layers):
+            x = activation(x)
+    if policy.squash:
+        x = policy.action_low + (np.tanh(x) + 1.0) * 0.5 * (policy.action_high - policy.action_low)
+    return np.clip(x, policy.action_low, policy.action_high).astype(np.float32)
+
+
+@pytest.mark.parametrize("agent", [a for _, a in SHIPPED], ids=[a.name for _, a in SHIPPED])
+def test_every_shipped_agents_network_acts_as_the_numpy_formula_bit_for_bit(agent):
+    """On 2,000 rows around its observation statistics, as float32 (the environments') and as
+    float64 observations."""
+    policy = agents.load_agent(agent).network
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(2000, policy.observation_dim)) * np.sqrt(policy.obs_var) * 2 + policy.obs_mean
+    for rows in (obs.astype(np.float32), obs):
+        assert np.array_equal(policy.act(rows), numpy_formula(policy, rows))
 
 
 def test_a_network_of_another_env_and_misused_residual_keywords_are_refused_and_change_nothing():

@@ -37,7 +37,14 @@ impl Activation {
     fn apply(self, x: f64) -> f64 {
         match self {
             Self::Tanh => x.tanh(),
-            Self::Relu => x.max(0.0),
+            // NaN stays NaN, as numpy's maximum keeps it.
+            Self::Relu => {
+                if x < 0.0 {
+                    0.0
+                } else {
+                    x
+                }
+            }
             Self::Identity => x,
         }
     }
@@ -226,7 +233,8 @@ impl NetworkPolicy {
     /// `x = clip((obs - mean) / sqrt(var + epsilon), -clip_obs, clip_obs)`, then each layer
     /// `x = W x + b` with the activation after every layer but the last, then
     /// `low + (tanh(x) + 1) / 2 * (high - low)` if squashed, and clipped to [low, high].
-    pub fn act(&self, obs: &[f32], out: &mut [f32]) -> Result<()> {
+    /// The rows may be f32 (the environments' observations) or f64; each entry is read as f64.
+    pub fn act<T: Copy + Into<f64>>(&self, obs: &[T], out: &mut [f32]) -> Result<()> {
         let (dim, actions) = (self.obs_dim(), self.action_dim());
         let rows = obs.len() / dim.max(1);
         if dim == 0 || obs.len() != rows * dim || out.len() != rows * actions {
@@ -239,7 +247,7 @@ impl NetworkPolicy {
         let mut y = vec![0.0f64; self.width];
         for (row, action) in obs.chunks_exact(dim).zip(out.chunks_exact_mut(actions)) {
             for (k, &o) in row.iter().enumerate() {
-                x[k] = ((f64::from(o) - self.obs_mean[k]) / self.obs_scale[k])
+                x[k] = ((o.into() - self.obs_mean[k]) / self.obs_scale[k])
                     .clamp(-self.clip_obs, self.clip_obs);
             }
             let mut inputs = dim;

@@ -531,10 +531,13 @@ fn coherence_table(coherence: TrackCoherence, block: &Synthesizer) -> (Arc<[f64]
         .collect();
     let independence: Arc<[f64]> = rho.iter().map(|r| (1.0 - r * r).max(0.0).sqrt()).collect();
     let mut kept = KEPT.lock().unwrap_or_else(|e| e.into_inner());
-    if kept.len() >= COHERENCE_TABLES_KEPT {
-        kept.remove(0);
+    // Another thread may have computed the same table meanwhile: keep one copy.
+    if lookup(&kept).is_none() {
+        if kept.len() >= COHERENCE_TABLES_KEPT {
+            kept.remove(0);
+        }
+        kept.push((key, rho.clone(), independence.clone()));
     }
-    kept.push((key, rho.clone(), independence.clone()));
     (rho, independence)
 }
 

@@ -249,13 +249,15 @@ def native_form(policy: Any) -> tuple[_core.Policy | _core.NetworkPolicy, dict[s
     gives it): the Rust policy and the keywords that go with it (a residual agent's law and
     scale), the same actions as its ``predict``; None for a policy that acts in Python only
     (an SB3 model, anything else with a ``predict``)."""
+    # The exact types only: a subclass may act otherwise than its network.
     if type(policy) is baselines.Policy:
         return policy.native, {}
-    if isinstance(policy, AgentPolicy) and policy.residual is None and policy.network is not None:
+    if type(policy) is AgentPolicy and policy.residual is None and policy.network is not None:
         return policy.network.native, {}
     if (
-        isinstance(policy, residual.ResidualPolicy)
-        and isinstance(policy.agent, _Corrections)
+        type(policy) is residual.ResidualPolicy
+        and type(policy.agent) is _Corrections
+        and type(policy.agent.agent) is AgentPolicy
         and policy.agent.agent.network is not None
         and type(policy.law) is baselines.Policy
     ):

@@ -77,8 +77,8 @@ class MlpPolicy:
         return int(self.obs_mean.shape[0])
 
     def act(self, observation: Any) -> np.ndarray:
-        """Actions (float32) for ``(obs_dim,)`` or ``(N, obs_dim)`` observations (read as float32,
-        as the environments give them). In f64: ``x = clip((obs - obs_mean) / sqrt(obs_var +
+        """Actions (float32) for ``(obs_dim,)`` or ``(N, obs_dim)`` observations (read as
+        float64). In f64: ``x = clip((obs - obs_mean) / sqrt(obs_var +
         epsilon), ±clip_obs)``, each layer ``x = x @ weight.T + bias`` with the activation
         between layers, then ``action_low + (tanh(x) + 1) / 2 * (action_high - action_low)`` if
         squashed, clipped to the action bounds."""
