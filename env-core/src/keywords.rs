@@ -335,10 +335,20 @@ pub const INTERFACE_KEYWORDS: &[Keyword] = &[
         "distance between the preview samples (m)",
     ),
     keyword(
+        "preview_memory",
+        "0",
+        "road remembered behind the front axle (m; 0: none), as the preview (or the front wheel) \
+         saw it: what the rear wheels will meet. The observation ends with the heights at \
+         preview_spacing, 2 preview_spacing, ... behind the front axle, relative to the road \
+         under the front wheel, per track (memory_<k>; the full car memory_left_<k>, \
+         memory_right_<k>); a wheelbase or more covers the rear wheels' road",
+    ),
+    keyword(
         "preview_noise",
         "0",
         "standard deviation of the preview's Gaussian noise (m, per sample and step, seeded per \
-         episode as the sensor noise; the preview entries are delayed with observation_delay)",
+         episode as the sensor noise; on the memory too; the preview entries are delayed with \
+         observation_delay)",
     ),
 ];
 /// Keywords the Python layer handles (listed here so that errors name every keyword).

@@ -58,6 +58,7 @@ impl SimulationConfig {
         let preview = Preview {
             distance: kw.f64_or("preview_distance", Preview::default().distance)?,
             spacing: kw.f64_or("preview_spacing", Preview::default().spacing)?,
+            ..Preview::default()
         };
         preview.validate()?;
         RoadGenerator::new(&road)?.check_length(

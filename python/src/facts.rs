@@ -50,7 +50,7 @@ pub struct ObservationLayout {
     pub low: Vec<f64>,
     /// Highest values (inf if unbounded).
     pub high: Vec<f64>,
-    /// "sensor", "damping", "state", "tyre_deflection" or "preview".
+    /// "sensor", "damping", "state", "tyre_deflection", "preview" or "memory".
     pub kinds: Vec<&'static str>,
     /// The wheel each entry belongs to (front first), None for body states.
     pub corners: Vec<Option<usize>>,
@@ -152,6 +152,8 @@ pub struct EnvFacts {
     pub preview_distance: f64,
     /// Distance between preview samples (m).
     pub preview_spacing: f64,
+    /// How far behind the front wheel the previewed road is remembered (m); 0: no memory.
+    pub preview_memory: f64,
     /// The vehicle parameters (SI units).
     pub params: Py<PyDict>,
     /// The reward weights.
@@ -207,6 +209,7 @@ impl EnvFacts {
             speed_range: config.speed_range,
             preview_distance: config.preview.distance,
             preview_spacing: config.preview.spacing,
+            preview_memory: config.preview.memory,
             params: params_dict(py, p)?.unbind(),
             reward_weights: weights_dict(py, model, &config.reward_weights)?.unbind(),
         })

@@ -61,7 +61,7 @@ class ObservationLayout:
         """Highest values (``inf`` if unbounded)."""
     @property
     def kinds(self) -> list[str]:
-        """``"sensor"``, ``"damping"``, ``"state"``, ``"tyre_deflection"`` or ``"preview"`` per entry."""
+        """``"sensor"``, ``"damping"``, ``"state"``, ``"tyre_deflection"``, ``"preview"`` or ``"memory"`` per entry."""
     @property
     def corners(self) -> list[int | None]:
         """The wheel each entry belongs to (front first), ``None`` for body states."""
@@ -153,6 +153,9 @@ class EnvFacts:
     @property
     def preview_spacing(self) -> float:
         """Distance between preview samples (m)."""
+    @property
+    def preview_memory(self) -> float:
+        """How far behind the front wheel the previewed road is remembered (m); 0: no memory."""
     @property
     def command_min(self) -> list[float]:
         """The lowest command per damper, the action's bound: c_min (N*s/m), or 0 V for the MR

@@ -1,6 +1,7 @@
-"""Road preview (``preview_distance``, ``preview_spacing``, ``preview_noise``): the road heights
-ahead of the front axle at the end of the observation, as the seed's road has them; off by
-default and then absent; the rest of the episode unchanged by turning it on."""
+"""Road preview (``preview_distance``, ``preview_spacing``, ``preview_noise``, ``preview_memory``):
+the road heights ahead of (and remembered behind) the front axle at the end of the observation,
+as the seed's road has them; off by default and then absent; the rest of the episode unchanged
+by turning it on."""
 
 from __future__ import annotations
 
@@ -35,6 +36,49 @@ def test_off_by_default_and_named_with_units_when_on():
         assert env.observation_space.shape == (len(layout.names),)
 
 
+def test_the_memory_follows_the_preview_named_with_units():
+    for env_id in ENV_IDS.values():
+        plain = gym.make(env_id, preview_distance=1.0, preview_spacing=0.5).unwrapped
+        assert not any(n.startswith("memory") for n in plain.observation_names)
+        assert plain.preview_memory == 0.0
+        env = gym.make(env_id, preview_distance=1.0, preview_spacing=0.5, preview_memory=1.5).unwrapped
+        assert env.preview_memory == 1.5
+        layout = env.observation_layout
+        n = len(plain.observation_names)
+        assert layout.names[:n] == plain.observation_layout.names
+        tracks = ["_left", "_right"] if env.model == "full" else [""]
+        assert list(layout.names[n:]) == [f"memory{track}_{k}" for track in tracks for k in (1, 2, 3)]
+        assert set(layout.kinds[n:]) == {"memory"} and set(layout.units[n:]) == {"m"}
+        assert "1.5 m behind the front axle" in layout.descriptions[n + 2]
+        assert env.observation_space.shape == (len(layout.names),)
+        # A memory without a preview ahead: what the front wheel drove over.
+        alone = gym.make(env_id, preview_memory=1.0, preview_noise=0.01).unwrapped
+        assert alone.observation_names[-1] == ("memory_right_4" if env.model == "full" else "memory_4")
+
+
+@pytest.mark.parametrize("env_id", [QUARTER_CAR_ID, HALF_CAR_ID, FULL_CAR_ID])
+def test_the_memory_is_the_seeds_road_behind_the_front_wheel(env_id):
+    dx, spacing, memory = 0.05, 0.25, 3.0
+    profile = roads.iso8608(road_class="D", length=400.0, dx=dx, seed=7)
+    grid = np.arange(len(profile)) * dx
+    env = gym.make(env_id, preview_distance=2.0, preview_memory=memory, preview_spacing=spacing, **ROAD)
+    obs, _ = env.reset(seed=7)
+    names = env.unwrapped.observation_names
+    params = env.unwrapped.params
+    start = 0.0 if env.unwrapped.model == "quarter" else params["cg_to_front_axle"] + params["cg_to_rear_axle"]
+    behind = spacing * np.arange(1, round(memory / spacing) + 1)
+    key = "memory_left" if env.unwrapped.model == "full" else "memory"
+    index = [names.index(f"{key}_{k}") for k in range(1, len(behind) + 1)]
+    for step in range(60):
+        time_s, speed = env.unwrapped.motion()
+        front = start + speed * time_s
+        if front >= memory:  # (before, the road behind the start wraps around the profile)
+            expected = np.interp(front - behind, grid, profile) - np.interp(front, grid, profile)
+            np.testing.assert_allclose(obs[index], expected, rtol=0, atol=4e-9, err_msg=f"step {step}")
+        obs, *_ = env.step(env.action_space.sample())
+    assert front >= memory + 5.0
+
+
 @pytest.mark.parametrize("env_id", [QUARTER_CAR_ID, HALF_CAR_ID, FULL_CAR_ID])
 def test_the_preview_is_the_seeds_road_ahead_of_the_front_wheel(env_id):
     dx, spacing, distance = 0.05, 0.25, 15.0
@@ -57,9 +101,10 @@ def test_the_preview_is_the_seeds_road_ahead_of_the_front_wheel(env_id):
         obs, *_ = env.step(env.action_space.sample())
 
 
-def test_turning_the_preview_on_changes_nothing_else():
+@pytest.mark.parametrize("extra", [{"preview_distance": 15.0}, {"preview_distance": 15.0, "preview_memory": 3.0}])
+def test_turning_the_preview_on_changes_nothing_else(extra):
     plain = gym.make_vec(HALF_CAR_ID, num_envs=3, vectorization_mode="vector_entry_point", **ROAD)
-    preview = gym.make_vec(HALF_CAR_ID, num_envs=3, vectorization_mode="vector_entry_point", preview_distance=15.0, **ROAD)
+    preview = gym.make_vec(HALF_CAR_ID, num_envs=3, vectorization_mode="vector_entry_point", **extra, **ROAD)
     a, _ = plain.reset(seed=3)
     b, _ = preview.reset(seed=3)
     n = a.shape[1]
@@ -96,13 +141,13 @@ def test_single_and_vector_envs_agree_and_a_pickled_env_continues():
 
 
 def test_the_noise_has_the_requested_standard_deviation_on_the_preview_alone():
-    kwargs = {"preview_distance": 10.0, **ROAD}
+    kwargs = {"preview_distance": 10.0, "preview_memory": 3.0, **ROAD}
     exact = gym.make_vec(HALF_CAR_ID, num_envs=64, vectorization_mode="vector_entry_point", **kwargs)
     noisy = gym.make_vec(HALF_CAR_ID, num_envs=64, vectorization_mode="vector_entry_point", preview_noise=0.005, **kwargs)
     a, _ = exact.reset(seed=0)
     b, _ = noisy.reset(seed=0)
     names = exact.unwrapped.observation_names
-    preview = np.array([n.startswith("preview") for n in names])
+    preview = np.array([n.startswith(("preview", "memory")) for n in names])
     errors = []
     for _ in range(50):
         action = np.full((64, 2), 1200.0, dtype=np.float32)
@@ -111,7 +156,7 @@ def test_the_noise_has_the_requested_standard_deviation_on_the_preview_alone():
         np.testing.assert_array_equal(a[:, ~preview], b[:, ~preview])
         errors.append(b[:, preview] - a[:, preview])
     errors = np.concatenate(errors).ravel()
-    assert errors.size == 50 * 64 * 40
+    assert errors.size == 50 * 64 * (40 + 12)
     assert abs(errors.std() / 0.005 - 1.0) < 0.02 and abs(errors.mean()) < 1e-4
 
 
@@ -124,6 +169,10 @@ def test_the_noise_has_the_requested_standard_deviation_on_the_preview_alone():
         ({"preview_distance": 1.0, "preview_spacing": 2.0}, "preview_spacing"),
         ({"preview_distance": 100.0, "preview_spacing": 0.01}, "preview_spacing"),
         ({"preview_noise": 0.01}, "preview_noise"),
+        ({"preview_memory": -1.0}, "preview_memory"),
+        ({"preview_memory": 1e3}, "preview_memory"),
+        ({"preview_memory": 50.0, "preview_spacing": 0.01}, "preview_spacing"),
+        ({"preview_memory": 0.1}, "preview_spacing"),
         ({"preview_distance": 1.0, "preview_noise": 0.01, "observation_noise": {"preview": 0.01}}, "preview_noise"),
         ({"preview_distance": 1.0, "preview_noise": -0.01}, "observation_noise"),
     ],

@@ -189,7 +189,8 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
         }
         let preview = &shared.config.preview;
         let samples = preview.samples();
-        if samples > 0 {
+        let remembered = preview.memory_samples();
+        if samples > 0 || remembered > 0 {
             // The road ahead of the front axle, relative to the road under the front wheel, on
             // each track: what a camera with an inertial reference estimates.
             let slot = &self.slots[lane];
@@ -208,6 +209,23 @@ impl<const W: usize, const S: usize> Chunk<W, S> {
                         .walk_track_into(track, x0, preview.spacing, heights);
                     let entries = &mut row[at..at + heights.len()];
                     for (entry, height) in entries.iter_mut().zip(heights.iter()) {
+                        *entry = (height - under) as f32;
+                    }
+                    at += heights.len();
+                }
+            }
+            // The road behind the front axle, as the preview saw it: walked forward from the
+            // farthest sample and written nearest first.
+            for track in 0..tracks {
+                let under = slot.road.height_at(track, front);
+                for last in (1..=remembered).step_by(block.len()) {
+                    let heights = &mut block[..(remembered + 1 - last).min(64)];
+                    let farthest = last + heights.len() - 1;
+                    let x0 = front - farthest as f64 * preview.spacing;
+                    slot.road
+                        .walk_track_into(track, x0, preview.spacing, heights);
+                    let entries = &mut row[at..at + heights.len()];
+                    for (entry, height) in entries.iter_mut().zip(heights.iter().rev()) {
                         *entry = (height - under) as f32;
                     }
                     at += heights.len();

@@ -10,13 +10,18 @@ pub const MAX_PREVIEW_DISTANCE: f64 = 100.0;
 pub const MAX_PREVIEW_SAMPLES: usize = 1000;
 
 /// Road preview: the road heights ahead of the front axle, as a camera with an inertial
-/// reference estimates them (`preview_distance`, `preview_spacing`; off at distance 0).
+/// reference estimates them (`preview_distance`, `preview_spacing`; off at distance 0), and
+/// the road behind it that the preview saw (`preview_memory`): what the rear wheels will meet
+/// (the wheelbase preview of Hać and Youn, J. Vib. Acoust. 114 (1992) 84-92).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Preview {
     /// How far ahead of the front axle the last sample is (m); 0: no preview.
     pub distance: f64,
-    /// Distance between the samples (m): they are at `spacing`, `2 spacing`, ... ahead.
+    /// Distance between the samples (m): they are at `spacing`, `2 spacing`, ... ahead (and
+    /// behind, for the memory).
     pub spacing: f64,
+    /// How far behind the front axle the last remembered sample is (m); 0: no memory.
+    pub memory: f64,
 }
 
 impl Default for Preview {
@@ -24,18 +29,30 @@ impl Default for Preview {
         Self {
             distance: 0.0,
             spacing: 0.25,
+            memory: 0.0,
         }
     }
 }
 
+/// Samples at the multiples of `spacing` up to `distance` (0 at distance 0).
+fn samples_within(distance: f64, spacing: f64) -> usize {
+    if distance <= 0.0 {
+        0
+    } else {
+        (distance / spacing + 1e-9).floor() as usize
+    }
+}
+
 impl Preview {
-    /// Samples per track: the multiples of the spacing up to the distance.
+    /// Samples per track ahead: the multiples of the spacing up to the distance.
     pub fn samples(&self) -> usize {
-        if self.distance <= 0.0 {
-            0
-        } else {
-            (self.distance / self.spacing + 1e-9).floor() as usize
-        }
+        samples_within(self.distance, self.spacing)
+    }
+
+    /// Remembered samples per track behind the front axle: the multiples of the spacing up to
+    /// the memory.
+    pub fn memory_samples(&self) -> usize {
+        samples_within(self.memory, self.spacing)
     }
 
     /// Check the values, naming the keyword.
@@ -62,6 +79,25 @@ impl Preview {
                     "gives {} samples over preview_distance={} m: must give 1 to {MAX_PREVIEW_SAMPLES}",
                     self.samples(),
                     self.distance
+                ),
+            ));
+        }
+        if !(self.memory.is_finite() && (0.0..=MAX_PREVIEW_DISTANCE).contains(&self.memory)) {
+            return Err(Error::invalid(
+                "preview_memory",
+                format!(
+                    "must be between 0 (no memory) and {MAX_PREVIEW_DISTANCE} m behind the front axle, got {}",
+                    self.memory
+                ),
+            ));
+        }
+        if self.memory > 0.0 && !(1..=MAX_PREVIEW_SAMPLES).contains(&self.memory_samples()) {
+            return Err(Error::invalid(
+                "preview_spacing",
+                format!(
+                    "gives {} samples over preview_memory={} m: must give 1 to {MAX_PREVIEW_SAMPLES}",
+                    self.memory_samples(),
+                    self.memory
                 ),
             ));
         }
@@ -136,6 +172,8 @@ pub enum EntryKind {
     TyreDeflection,
     /// A previewed road height ahead of the front axle ([`Preview`]).
     Preview,
+    /// A remembered road height behind the front axle, as the preview saw it ([`Preview`]).
+    Memory,
 }
 
 impl EntryKind {
@@ -147,6 +185,7 @@ impl EntryKind {
             Self::State => "state",
             Self::TyreDeflection => "tyre_deflection",
             Self::Preview => "preview",
+            Self::Memory => "memory",
         }
     }
 }
@@ -180,7 +219,7 @@ pub struct ObservationLayout {
 impl ObservationLayout {
     /// The layout of `model`'s observations in `mode`: per damper the [`SENSOR_SIGNALS`], then
     /// each damper's normalised damping, then (full) the state and the tyre deflections, then
-    /// the `preview` samples of each track (the left one first).
+    /// the `preview` samples of each track (the left one first), then the remembered ones.
     pub fn of(model: ModelKind, mode: ObservationMode, preview: &Preview) -> Self {
         let shape = model.shape();
         let mut entries = Vec::new();
@@ -253,6 +292,21 @@ impl ObservationLayout {
                     None,
                     format!(
                         "road height {ahead} m ahead of the front axle{}, relative to the road under the front wheel",
+                        if track.is_empty() { String::new() } else { format!(" on the {} track", &track[1..]) }
+                    ),
+                ));
+            }
+        }
+        for track in tracks {
+            for k in 1..=preview.memory_samples() {
+                let behind = k as f64 * preview.spacing;
+                entries.push(unbounded(
+                    format!("memory{track}_{k}"),
+                    "m",
+                    EntryKind::Memory,
+                    None,
+                    format!(
+                        "road height {behind} m behind the front axle{}, relative to the road under the front wheel, as the preview saw it",
                         if track.is_empty() { String::new() } else { format!(" on the {} track", &track[1..]) }
                     ),
                 ));

@@ -47,7 +47,8 @@ fn group_of(layout: &ObservationLayout, index: usize) -> &'static str {
         EntryKind::Damping => "damping",
         EntryKind::State => "state",
         EntryKind::TyreDeflection => "tire_deflection",
-        EntryKind::Preview => "preview",
+        // The memory is what the preview saw: the same sensor's noise.
+        EntryKind::Preview | EntryKind::Memory => "preview",
     }
 }
 

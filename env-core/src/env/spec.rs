@@ -412,6 +412,7 @@ impl EnvConfig {
         let preview = Preview {
             distance: kw.f64_or("preview_distance", Preview::default().distance)?,
             spacing: kw.f64_or("preview_spacing", Preview::default().spacing)?,
+            memory: kw.f64_or("preview_memory", Preview::default().memory)?,
         };
         preview.validate()?;
         // The preview reads the road that far beyond the front wheel's last position.
@@ -436,10 +437,10 @@ impl EnvConfig {
         }
         let mut noise = kw.map("observation_noise")?;
         if let Some(std) = kw.f64("preview_noise")? {
-            if preview.distance == 0.0 {
+            if preview.distance == 0.0 && preview.memory == 0.0 {
                 return Err(Error::invalid(
                     "preview_noise",
-                    "applies to a preview: give preview_distance > 0 too",
+                    "applies to a preview: give preview_distance > 0 or preview_memory > 0 too",
                 ));
             }
             if noise.iter().any(|(name, _)| name == "preview") {

@@ -169,6 +169,11 @@ class EngineAttributes:
         return self.facts.preview_spacing
 
     @property
+    def preview_memory(self) -> float:
+        """How far behind the front wheel the previewed road is remembered (m); 0: no memory."""
+        return self.facts.preview_memory
+
+    @property
     def damping_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(c_min, c_max) per damper (N*s/m), front first."""
         return np.asarray(self.facts.c_min), np.asarray(self.facts.c_max)
@@ -176,7 +181,7 @@ class EngineAttributes:
     @property
     def observation_layout(self) -> _core.ObservationLayout:
         """The observation's entries: ``names``, ``units``, ``low``, ``high``, ``kinds``
-        ("sensor", "damping", "state", "tyre_deflection", "preview"), ``corners``, ``descriptions``."""
+        ("sensor", "damping", "state", "tyre_deflection", "preview", "memory"), ``corners``, ``descriptions``."""
         return self.facts.observation_layout
 
     @property
