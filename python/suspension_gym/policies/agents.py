@@ -39,7 +39,20 @@ SHIPPED_AGENT = SHIPPED_AGENTS[0]
 
 #: Environment keywords a training record fixes for its agent: the agent's observations and
 #: actions depend on them. (The road and the vehicle are the suite's.)
-AGENT_ENV_KEYWORDS = ("normalize_actions", "action_mode", "force_scale", "observation_mode", "control_dt", "physics_dt")
+AGENT_ENV_KEYWORDS = (
+    "normalize_actions",
+    "action_mode",
+    "force_scale",
+    "observation_mode",
+    "preview_memory",
+    "control_dt",
+    "physics_dt",
+)
+
+
+#: The suite's keywords that lengthen an agent's observation (the agent's own are
+#: :data:`AGENT_ENV_KEYWORDS`).
+PREVIEW_KEYWORDS = ("preview_distance", "preview_spacing")
 
 
 #: Observation modes tried, in order, for an agent without a training record.
@@ -174,10 +187,14 @@ class AgentPolicy:
             candidates = [dict(self.env_kwargs)]
         else:
             candidates = [{**self.env_kwargs, "observation_mode": mode} for mode in OBSERVATION_MODES]
+        # The size is checked with the training's preview (the suite's keyword, which the
+        # benchmark checks against the agent's size).
+        trained = self.record.get("env_kwargs", {}) if self.record else {}
+        preview = {k: trained[k] for k in PREVIEW_KEYWORDS if k in trained}
         sizes = []
         for kwargs in candidates:
             # Any: gym.make is typed as a bare Env, whose spaces have no shape, low or high.
-            env: Any = gym.make(env_id, disable_env_checker=True, **kwargs)
+            env: Any = gym.make(env_id, disable_env_checker=True, **{**preview, **kwargs})
             observation_dim, action_space = env.observation_space.shape[0], env.action_space
             env.close()
             if action_space.shape != (self.action_dim,):

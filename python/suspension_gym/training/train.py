@@ -1,5 +1,5 @@
-"""Train an agent on the native vector environment: Stable-Baselines3 or CMA-ES.
-Reference: docs/training.md, "The training CLI"."""
+"""Train an agent on the native vector environment: Stable-Baselines3, CMA-ES, or DAgger of
+``preview_mpc``. Reference: docs/training.md, "The training CLI"."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from ..benchmark.cli import HelpFormatter, positive_int
 from ..benchmark.suite import SEED_BASE
 from ..policies import baselines, mlp, residual
 from ..policies.agents import import_sb3
-from . import checkpoint, cmaes
+from . import checkpoint, cmaes, dagger
 
 #: Training conditions: a random ISO class among A-D and a random speed in 40-100 km/h per
 #: episode, the ranges of the benchmark suite; actions normalised to [-1, 1] for SB3.
@@ -31,10 +31,12 @@ DEFAULT_ENV_KWARGS: dict[str, Any] = {
     "speed_kmh_range": [40.0, 100.0],
 }
 #: The algorithms of ``--algo``.
-ALGORITHMS = ("ppo", "sac", "td3", "cmaes")
+ALGORITHMS = ("ppo", "sac", "td3", "cmaes", "dagger")
 #: Seeds of the evaluations during training: above the training seeds (--seed onwards, one per
 #: environment) and below the benchmark's (from suspension_gym.benchmark.SEED_BASE).
 EVAL_SEED = 10_000_000
+#: DAgger: the episodes of training seed s are seeded s * DAGGER_SEED_STRIDE onwards.
+DAGGER_SEED_STRIDE = 100_000
 
 
 def validation_seeds(episodes: int) -> list[int]:
@@ -240,8 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--algo",
         choices=ALGORITHMS,
         default="ppo",
-        help="algorithm: PPO, SAC, TD3 (Stable-Baselines3) or cmaes (evolution strategy over the network's weights, "
-        "suspension_gym.training.cmaes; no torch)",
+        help="algorithm: PPO, SAC, TD3 (Stable-Baselines3), cmaes (evolution strategy over the network's weights, "
+        "suspension_gym.training.cmaes; no torch) or dagger (imitation of --teacher, suspension_gym.training.dagger; "
+        "torch)",
     )
     parser.add_argument("--timesteps", type=positive_int, default=24_000_000, help="environment steps to train")
     parser.add_argument("--n-envs", type=positive_int, default=64, help="environments stepped together")
@@ -252,8 +255,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--gamma", type=float, default=0.95, help="discount factor")
     parser.add_argument("--learning-rate", type=float, default=3e-4, help="learning rate")
     parser.add_argument("--n-steps", type=positive_int, default=256, help="PPO: steps per environment per update")
-    parser.add_argument("--batch-size", type=positive_int, default=2048, help="PPO: minibatch size")
-    parser.add_argument("--n-epochs", type=positive_int, default=10, help="PPO: epochs per update")
+    parser.add_argument("--batch-size", type=positive_int, default=2048, help="PPO and dagger: minibatch size")
+    parser.add_argument(
+        "--n-epochs", type=positive_int, default=10, help="PPO: epochs per update; dagger: epochs of each round's fit"
+    )
     parser.add_argument("--ent-coef", type=float, default=0.0, help="PPO: entropy coefficient")
     parser.add_argument("--log-std-init", type=float, default=-1.0, help="PPO: initial log std of the actions")
     parser.add_argument(
@@ -276,6 +281,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--episodes-per-candidate", type=positive_int, default=32, help="cmaes: episodes each candidate drives per generation"
     )
     parser.add_argument("--sigma", type=float, default=0.02, help="cmaes: initial step size of the search")
+    parser.add_argument("--teacher", choices=dagger.TEACHERS, default="preview_mpc", help="dagger: the planner imitated")
+    parser.add_argument("--rounds", type=positive_int, default=3, help="dagger: rounds (the first driven by the teacher)")
+    parser.add_argument(
+        "--first-round-episodes", type=positive_int, default=48, help="dagger: episodes the teacher drives in round 0"
+    )
+    parser.add_argument(
+        "--episodes-per-round", type=positive_int, default=24, help="dagger: episodes the agent drives in each later round"
+    )
+    parser.add_argument(
+        "--workers", type=positive_int, default=dagger.default_workers(), help="dagger: processes labelling episodes"
+    )
     parser.add_argument("--net", type=_net, default="64,64", help="hidden layer sizes, comma separated")
     parser.add_argument(
         "--residual-law",
@@ -380,6 +396,10 @@ def main(argv: list[str] | None = None) -> int:
         if resumed is not None:
             parser.error("argument --resume: cmaes runs do not checkpoint (a generation takes seconds; rerun it)")
         return _train_cmaes(args, argv, env_kwargs, residual_spec, out, parser)
+    if args.algo == "dagger":
+        if resumed is not None:
+            parser.error("argument --resume: dagger runs do not checkpoint")
+        return _train_dagger(args, argv, env_kwargs, residual_spec, out, parser)
     try:
         sb3 = import_sb3()
         import torch
@@ -719,6 +739,98 @@ def _train_cmaes(
     print(
         f"wrote {out}/policy.npz, training_record.json ({result.timesteps} steps, {result.generations} generations of "
         f"{result.population} in {wall:.0f} s; {result.selected}: mean return {result.final_evaluation['mean_return']:.1f})"
+    )
+    return 0
+
+
+def _train_dagger(
+    args: argparse.Namespace,
+    argv: list[str] | None,
+    env_kwargs: dict[str, Any],
+    residual_spec: residual.ResidualSpec | None,
+    out: pathlib.Path,
+    parser: argparse.ArgumentParser,
+) -> int:
+    """``--algo dagger``: :func:`suspension_gym.training.dagger.train`, then the policy.npz and the record."""
+    if residual_spec is not None:
+        parser.error("argument --residual-law: dagger imitates --teacher's commands, not a correction of a law")
+    if not env_kwargs.get("preview_distance"):
+        parser.error("argument --algo: dagger's teacher preview_mpc needs a preview: give --track preview or preview_distance")
+    if env_kwargs.get("action_mode", "damping") != "damping":
+        parser.error("argument --env-kwarg: dagger's teacher plans damping commands: action_mode must be damping")
+    total = args.first_round_episodes + (args.rounds - 1) * args.episodes_per_round
+    if args.seed * DAGGER_SEED_STRIDE + total > EVAL_SEED:
+        parser.error(f"argument --seed: dagger's episodes are seeded --seed * {DAGGER_SEED_STRIDE} onwards, below {EVAL_SEED}")
+    if total > DAGGER_SEED_STRIDE:
+        parser.error(f"argument --rounds: at most {DAGGER_SEED_STRIDE} episodes in all")
+    try:
+        import torch
+    except ImportError as error:
+        parser.error(f"{error}; dagger fits its network with torch (the train extra)")
+    try:
+        gym.make(args.env_id, disable_env_checker=True, **env_kwargs).close()
+    except ValueError as error:
+        parser.error(f"argument --env-kwarg: {error}")
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(os.cpu_count() or 1)
+    first = args.seed * DAGGER_SEED_STRIDE
+
+    def seeds(round_: int, count: int) -> list[int]:
+        start = first if round_ == 0 else first + args.first_round_episodes + (round_ - 1) * args.episodes_per_round
+        return list(range(start, start + count))
+
+    def log(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
+    start = time.time()
+    result = dagger.train(
+        args.env_id,
+        env_kwargs,
+        hidden=args.net,
+        rounds=args.rounds,
+        first_round_episodes=args.first_round_episodes,
+        episodes_per_round=args.episodes_per_round,
+        epochs=args.n_epochs,
+        batch_size=args.batch_size,
+        learning_rate=args.learning_rate,
+        seeds=seeds,
+        eval_seeds=validation_seeds(args.eval_episodes),
+        workers=args.workers,
+        keep_best=args.keep_best,
+        log=log,
+        clock=time.time,
+    )
+    wall = time.time() - start
+    mlp.write(out / "policy.npz", result.policy)
+    for stale in ("model.zip", "vecnormalize.pkl"):
+        if (out / stale).exists():
+            (out / stale).unlink()
+    record = {
+        "command": [sys.executable, "-m", "suspension_gym.train", *(argv if argv is not None else sys.argv[1:])],
+        "algo": args.algo,
+        "env_id": args.env_id,
+        "track": args.track,
+        "env_kwargs": env_kwargs,
+        "teacher": args.teacher,
+        "seed": args.seed,
+        "arguments": {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}
+        | {"out": str(out.resolve())},
+        "timesteps": result.timesteps,
+        "rounds": args.rounds,
+        "parameters": result.parameters,
+        "wall_time_s": round(wall, 1),
+        "versions": _versions(torch=torch.__version__),
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+        "evaluations": result.evaluations,
+        "final_evaluation": result.final_evaluation,
+        "selected": result.selected,
+        "residual": None,
+        "warnings": [],
+    }
+    (out / "training_record.json").write_text(json.dumps(record, indent=2) + "\n")
+    print(
+        f"wrote {out}/policy.npz, training_record.json ({result.timesteps} labelled steps in {args.rounds} rounds in "
+        f"{wall:.0f} s; {result.selected}: mean return {result.final_evaluation['mean_return']:.1f})"
     )
     return 0
 
