@@ -347,8 +347,9 @@ pub const INTERFACE_KEYWORDS: &[Keyword] = &[
         "preview_noise",
         "0",
         "standard deviation of the preview's Gaussian noise (m, per sample and step, seeded per \
-         episode as the sensor noise; on the memory too; the preview entries are delayed with \
-         observation_delay)",
+         episode as the sensor noise; the preview entries are delayed with observation_delay). \
+         A remembered height is the mean of the preview's looks at it, one per sample: its noise \
+         is preview_noise / sqrt(preview_distance / preview_spacing)",
     ),
 ];
 /// Keywords the Python layer handles (listed here so that errors name every keyword).

@@ -155,9 +155,12 @@ def test_the_noise_has_the_requested_standard_deviation_on_the_preview_alone():
         b, *_ = noisy.step(action)
         np.testing.assert_array_equal(a[:, ~preview], b[:, ~preview])
         errors.append(b[:, preview] - a[:, preview])
-    errors = np.concatenate(errors).ravel()
-    assert errors.size == 50 * 64 * (40 + 12)
-    assert abs(errors.std() / 0.005 - 1.0) < 0.02 and abs(errors.mean()) < 1e-4
+    errors = np.concatenate(errors)
+    ahead, behind = errors[:, :40].ravel(), errors[:, 40:].ravel()
+    assert ahead.size == 50 * 64 * 40 and behind.size == 50 * 64 * 12
+    assert abs(ahead.std() / 0.005 - 1.0) < 0.02 and abs(ahead.mean()) < 1e-4
+    # The memory: the mean of the preview's 40 looks at each point.
+    assert abs(behind.std() / (0.005 / np.sqrt(40)) - 1.0) < 0.03 and abs(behind.mean()) < 2e-5
 
 
 @pytest.mark.parametrize(

@@ -214,6 +214,8 @@ pub struct ObservationEntry {
 pub struct ObservationLayout {
     /// The entries.
     pub entries: Vec<ObservationEntry>,
+    /// Preview samples per track ahead of the front axle (0: no preview).
+    pub preview_samples: usize,
 }
 
 impl ObservationLayout {
@@ -312,7 +314,10 @@ impl ObservationLayout {
                 ));
             }
         }
-        Self { entries }
+        Self {
+            entries,
+            preview_samples: preview.samples(),
+        }
     }
 
     /// Number of entries.

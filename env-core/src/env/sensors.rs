@@ -52,6 +52,18 @@ fn group_of(layout: &ObservationLayout, index: usize) -> &'static str {
     }
 }
 
+/// The share of its group's noise standard deviation entry `index` takes: a remembered road
+/// height is the mean of the preview's looks at that point, one per preview sample that passed
+/// over it (independent deviates, so 1 / sqrt(samples)); a memory without preview is the front
+/// wheel's one look; every other entry takes its group's.
+fn group_share(layout: &ObservationLayout, index: usize) -> f64 {
+    if layout.entries[index].kind == EntryKind::Memory && layout.preview_samples > 0 {
+        1.0 / (layout.preview_samples as f64).sqrt()
+    } else {
+        1.0
+    }
+}
+
 impl SensorOptions {
     /// Check the options against the observation `layout` and resolve them: the noise standard
     /// deviation of every entry.
@@ -108,7 +120,7 @@ impl SensorOptions {
             }
             for i in matching {
                 if !by_entry[i] {
-                    std[i] = *value;
+                    std[i] = *value * group_share(layout, i);
                 }
             }
         }
