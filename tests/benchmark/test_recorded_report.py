@@ -91,3 +91,15 @@ def test_the_preview_track_reproduces_its_recorded_episodes_but_the_mpcs(tmp_pat
             return [r for r in csv.DictReader(f) if r["policy"] != "preview_mpc"]
 
     assert rows(tmp_path / "episodes.csv") == rows(RECORDED / "preview" / "episodes.csv")
+    # The track's agents (DAgger of preview_mpc) are in it.
+    assert {f"agent:dagger_preview_mpc_seed{k}" for k in (1, 2, 3)} <= {r["policy"] for r in rows(tmp_path / "episodes.csv")}
+
+
+def test_the_preview_tracks_held_out_suite_reproduces_its_recorded_tables(tmp_path):
+    """``python -m suspension_gym.benchmark --track preview --held-out --no-bound --no-preview-mpc
+    --no-plots --out baselines/results/preview/held_out`` (the laws and the agents; the MPC would
+    take about 20 minutes of CPU)."""
+    args = ["--track", "preview", "--held-out", "--no-bound", "--no-preview-mpc", "--no-plots", "--out", str(tmp_path)]
+    assert benchmark.main(args) == 0
+    for name in ("summary.csv", "episodes.csv", "suite.json", "leaderboard.md"):
+        assert (tmp_path / name).read_text() == (RECORDED / "preview" / "held_out" / name).read_text(), name

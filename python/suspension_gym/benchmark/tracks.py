@@ -143,6 +143,7 @@ _TRACKS = (
         dict(PREVIEW_KWARGS),
         ("passive", *(n + TUNED_SUFFIX for n in baselines.names_for(PREVIEW_KWARGS)), "preview_mpc"),
         "baselines/results/preview",
+        tuple(f"dagger_preview_mpc_seed{k}" for k in (1, 2, 3)),
     ),
     Track(
         "full",
