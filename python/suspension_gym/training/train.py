@@ -596,8 +596,7 @@ def main(argv: list[str] | None = None) -> int:
         "env_kwargs": env_kwargs,
         "n_envs": args.n_envs,
         "seed": args.seed,
-        "arguments": {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}
-        | {"out": str(out.resolve())},
+        "arguments": _recorded_arguments(args, out),
         "timesteps": int(model.num_timesteps),
         "gradient_updates": gradient_updates,
         "wall_time_s": round(wall, 1),
@@ -648,6 +647,31 @@ def _versions(**extra: str) -> dict[str, str]:
         "gymnasium": gym.__version__,
         "numpy": np.__version__,
     }
+
+
+def _record_head(args: argparse.Namespace, argv: list[str] | None, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The first fields of a policy.npz run's training record: the command and the environment."""
+    return {
+        "command": [sys.executable, "-m", "suspension_gym.train", *(argv if argv is not None else sys.argv[1:])],
+        "algo": args.algo,
+        "env_id": args.env_id,
+        "track": args.track,
+        "env_kwargs": env_kwargs,
+    }
+
+
+def _recorded_arguments(args: argparse.Namespace, out: pathlib.Path) -> dict[str, Any]:
+    """The parsed arguments as a record holds them (paths as strings, ``out`` resolved)."""
+    return {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()} | {"out": str(out.resolve())}
+
+
+def _write_npz_run(out: pathlib.Path, policy: mlp.MlpPolicy, record: dict[str, Any]) -> None:
+    """Write a run without an SB3 model: its policy.npz and record, removing an earlier run's SB3 files."""
+    mlp.write(out / "policy.npz", policy)
+    for stale in ("model.zip", "vecnormalize.pkl"):
+        if (out / stale).exists():
+            (out / stale).unlink()
+    (out / "training_record.json").write_text(json.dumps(record, indent=2) + "\n")
 
 
 def _train_cmaes(
@@ -706,20 +730,11 @@ def _train_cmaes(
     wall = time.time() - start
     if bar is not None:
         bar.close()
-    mlp.write(out / "policy.npz", result.policy)
-    for stale in ("model.zip", "vecnormalize.pkl"):
-        if (out / stale).exists():
-            (out / stale).unlink()
     record = {
-        "command": [sys.executable, "-m", "suspension_gym.train", *(argv if argv is not None else sys.argv[1:])],
-        "algo": args.algo,
-        "env_id": args.env_id,
-        "track": args.track,
-        "env_kwargs": env_kwargs,
+        **_record_head(args, argv, env_kwargs),
         "n_envs": result.population * args.episodes_per_candidate,
         "seed": args.seed,
-        "arguments": {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}
-        | {"out": str(out.resolve())},
+        "arguments": _recorded_arguments(args, out),
         "timesteps": result.timesteps,
         "generations": result.generations,
         "population": result.population,
@@ -735,7 +750,7 @@ def _train_cmaes(
         "law_evaluation": None if residual_spec is None else result.initial_evaluation,
         "warnings": [],
     }
-    (out / "training_record.json").write_text(json.dumps(record, indent=2) + "\n")
+    _write_npz_run(out, result.policy, record)
     print(
         f"wrote {out}/policy.npz, training_record.json ({result.timesteps} steps, {result.generations} generations of "
         f"{result.population} in {wall:.0f} s; {result.selected}: mean return {result.final_evaluation['mean_return']:.1f})"
@@ -801,20 +816,11 @@ def _train_dagger(
         clock=time.time,
     )
     wall = time.time() - start
-    mlp.write(out / "policy.npz", result.policy)
-    for stale in ("model.zip", "vecnormalize.pkl"):
-        if (out / stale).exists():
-            (out / stale).unlink()
     record = {
-        "command": [sys.executable, "-m", "suspension_gym.train", *(argv if argv is not None else sys.argv[1:])],
-        "algo": args.algo,
-        "env_id": args.env_id,
-        "track": args.track,
-        "env_kwargs": env_kwargs,
+        **_record_head(args, argv, env_kwargs),
         "teacher": args.teacher,
         "seed": args.seed,
-        "arguments": {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}
-        | {"out": str(out.resolve())},
+        "arguments": _recorded_arguments(args, out),
         "timesteps": result.timesteps,
         "rounds": args.rounds,
         "parameters": result.parameters,
@@ -827,7 +833,7 @@ def _train_dagger(
         "residual": None,
         "warnings": [],
     }
-    (out / "training_record.json").write_text(json.dumps(record, indent=2) + "\n")
+    _write_npz_run(out, result.policy, record)
     print(
         f"wrote {out}/policy.npz, training_record.json ({result.timesteps} labelled steps in {args.rounds} rounds in "
         f"{wall:.0f} s; {result.selected}: mean return {result.final_evaluation['mean_return']:.1f})"
